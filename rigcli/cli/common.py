@@ -1,0 +1,41 @@
+"""What every rigcli command shares: user errors as one line on stderr, warnings through logging."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import click
+
+from rigcli.errors import RigcliError
+
+# Exit codes: 0 success, 1 a user error (bad input, unwritable output), 2 usage or a missing feature.
+EXIT_USER_ERROR = 1
+EXIT_UNAVAILABLE = 2
+
+
+def run(command: click.Command, args: list[str] | None = None) -> None:
+    """Run `command` as a program: never a traceback for the user's mistakes."""
+    name = command.name or "rigcli"
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"{name}: %(levelname)s: %(message)s"))
+    logger = logging.getLogger("rigcli")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        code = command.main(args=args, prog_name=name, standalone_mode=False)
+    except click.ClickException as error:
+        error.show()
+        code = error.exit_code
+    except click.Abort:
+        click.echo(f"{name}: interrupted", err=True)
+        code = 130
+    except RigcliError as error:
+        click.echo(f"{name}: error: {error}", err=True)
+        code = EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        click.echo(f"{name}: interrupted", err=True)
+        code = 130
+    finally:
+        logger.removeHandler(handler)
+    sys.exit(code or 0)

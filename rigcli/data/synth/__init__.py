@@ -1,0 +1,1 @@
+"""Procedural rigged models: bodies grown around skeletons, so the ground truth is exact by construction."""

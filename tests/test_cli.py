@@ -1,0 +1,159 @@
+"""The `rig` command as a user meets it: one clear line for every mistake, whole outputs or none."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pygltflib
+import pytest
+import trimesh
+
+from conftest import RIGCHECK, RIGGED, requires_shared
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+MANNEQUIN = EXAMPLES / "mannequin.obj"
+MANNEQUIN_RIG = EXAMPLES / "mannequin_rig.txt"
+
+
+def rig(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "rigcli.cli.rig", *map(str, args)],
+        capture_output=True, text=True, cwd=cwd, timeout=300,
+    )
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 1, result.stderr
+    lines = [line for line in result.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for word in words:
+        assert word.lower() in lines[0].lower(), lines[0]
+
+
+def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
+    output = tmp_path / "mannequin.glb"
+    result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output)
+    assert result.returncode == 0, result.stderr
+    gltf = pygltflib.GLTF2().load(str(output))
+    assert len(gltf.skins) == 1
+    assert [n.name for n in gltf.nodes if n.name].count("left_elbow") == 1
+    assert list(tmp_path.iterdir()) == [output]
+
+
+@pytest.mark.skipif(not RIGCHECK.is_file(), reason="rigcheck is not present")
+def test_example_passes_rigcheck(tmp_path: Path) -> None:
+    output = tmp_path / "mannequin.glb"
+    assert rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output).returncode == 0
+    check = subprocess.run(["bash", str(RIGCHECK), str(output), str(tmp_path / "report")],
+                           capture_output=True, text=True, timeout=600)
+    assert check.returncode == 0, check.stdout + check.stderr
+
+
+def test_without_skeleton_says_no_model_and_exits_2(tmp_path: Path) -> None:
+    result = rig(MANNEQUIN, "-o", tmp_path / "out.glb")
+    assert result.returncode == 2
+    assert "no skeleton model" in result.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def write(path: Path, text: str | bytes) -> Path:
+    path.write_bytes(text.encode() if isinstance(text, str) else text)
+    return path
+
+
+BAD_INPUTS = {
+    "missing": (None, "does not exist"),
+    "empty.obj": ("", "empty"),
+    "text.obj": ("this is not a mesh\n" * 20, ""),
+    "nan.obj": ("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 2 4\n", "nan"),
+    "points.ply": (None, "point cloud"),
+    "triangle.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "flat"),
+    "mesh.xyz": ("0 0 0\n", "supported"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_INPUTS))
+def test_bad_input_is_one_line_and_no_output(tmp_path: Path, name: str) -> None:
+    text, word = BAD_INPUTS[name]
+    source = tmp_path / name
+    if name == "points.ply":
+        trimesh.PointCloud(np.random.default_rng(0).random((100, 3))).export(source)
+    elif text is not None:
+        write(source, text)
+    before = hashlib.sha256(source.read_bytes()).hexdigest() if source.exists() else None
+    out = tmp_path / "out" / "rigged.glb"
+    out.parent.mkdir()
+    result = rig(source, "--skeleton", MANNEQUIN_RIG, "-o", out)
+    assert_one_line_error(result, word)
+    assert not any(out.parent.iterdir())
+    if before is not None:
+        assert hashlib.sha256(source.read_bytes()).hexdigest() == before
+
+
+def test_malformed_rig_file(tmp_path: Path) -> None:
+    bad = write(tmp_path / "bad_rig.txt", "joints a 0 0 0\njoints b 0 1\nroot a\n")
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", bad, "-o", tmp_path / "o.glb"), "bad_rig.txt")
+    cyclic = write(tmp_path / "cyclic_rig.txt",
+                   "joints a 0 0 0\njoints b 0 1 0\njoints c 0 2 0\nroot a\nhier b c\nhier c b\n")
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", cyclic, "-o", tmp_path / "o.glb"), "cyclic_rig.txt")
+    assert not list(tmp_path.glob("*.glb"))
+
+
+def test_skeleton_in_other_units_is_refused(tmp_path: Path) -> None:
+    text = MANNEQUIN_RIG.read_text().splitlines()
+    scaled = []
+    for line in text:
+        words = line.split()
+        if words[0] == "joints":
+            words[2:5] = [str(float(w) * 100) for w in words[2:5]]
+        scaled.append(" ".join(words))
+    centimetres = write(tmp_path / "cm_rig.txt", "\n".join(scaled) + "\n")
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", centimetres, "-o", tmp_path / "o.glb"), "units")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write into read-only folders")
+def test_read_only_output_folder(tmp_path: Path) -> None:
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", folder / "o.glb"), "writable")
+    finally:
+        folder.chmod(0o755)
+
+
+def test_missing_output_folder_and_bad_suffix(tmp_path: Path) -> None:
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "no" / "o.glb"), "exist")
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "o.png"), ".glb")
+
+
+def test_full_disk_leaves_no_partial_file(tmp_path: Path) -> None:
+    # A file-size limit makes writes fail the way a full disk does (Python ignores SIGXFSZ).
+    def limit_file_size() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, resource.RLIM_INFINITY))
+
+    output = tmp_path / "o.glb"
+    result = subprocess.run(
+        [sys.executable, "-m", "rigcli.cli.rig", str(MANNEQUIN), "--skeleton", str(MANNEQUIN_RIG),
+         "-o", str(output)],
+        capture_output=True, text=True, timeout=300, preexec_fn=limit_file_size,
+    )
+    assert_one_line_error(result, "cannot write")
+    assert not any(tmp_path.iterdir())
+
+
+@requires_shared
+def test_rigged_input_with_own_skeleton_roundtrips(tmp_path: Path) -> None:
+    obj, skeleton = RIGGED / "quaternius_Fish1.obj", RIGGED / "quaternius_Fish1_rig.txt"
+    before = hashlib.sha256(obj.read_bytes()).hexdigest()
+    output = tmp_path / "fish_rig.txt"
+    assert rig(obj, "--skeleton", skeleton, "-o", output).returncode == 0
+    assert output.read_text().count("\nskin ") == len(trimesh.load(obj, process=False).vertices)
+    assert hashlib.sha256(obj.read_bytes()).hexdigest() == before
