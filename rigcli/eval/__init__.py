@@ -1,0 +1,1 @@
+"""Scores for predicted rigs against artist-made ones, as the paper reports them."""
