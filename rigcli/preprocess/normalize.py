@@ -1,4 +1,4 @@
-"""The unit cube frame the paper works in: mesh and skeleton scaled and translated into [-0.5, 0.5]^3 together."""
+"""The paper's frame: mesh and skeleton scaled and translated together into the cube [-0.5, 0.5]^3."""
 
 from __future__ import annotations
 
