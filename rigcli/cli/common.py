@@ -14,11 +14,23 @@ EXIT_USER_ERROR = 1
 EXIT_UNAVAILABLE = 2
 
 
+class CommandFormatter(logging.Formatter):
+    """`rig: message` for progress, `rig: warning: message` for anything worse."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__()
+        self.name = name
+
+    def format(self, record: logging.LogRecord) -> str:
+        level = "" if record.levelno <= logging.INFO else f"{record.levelname.lower()}: "
+        return f"{self.name}: {level}{record.getMessage()}"
+
+
 def run(command: click.Command, args: list[str] | None = None) -> None:
     """Run `command` as a program: never a traceback for the user's mistakes."""
     name = command.name or "rigcli"
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter(f"{name}: %(levelname)s: %(message)s"))
+    handler.setFormatter(CommandFormatter(name))
     logger = logging.getLogger("rigcli")
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)

@@ -11,7 +11,6 @@ distance-`LEVEL` offset of the input seen from outside: about one voxel outside 
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import scipy.ndimage
 import skimage.measure
 
@@ -85,6 +84,8 @@ def truncated_distance(
     # Half a voxel off the bounding box, so flat faces there never lie exactly at the offset `LEVEL`.
     low = unit.min(axis=0) - (margin + 0.5) * pitch
     shape = BLOCK * np.ceil((np.ptp(unit, axis=0) / pitch + 2 * margin + 1) / BLOCK).astype(np.int64)
+
+    import open3d as o3d  # here, not at the top: importing open3d takes over a second
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(unit.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
