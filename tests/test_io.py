@@ -124,6 +124,13 @@ def test_textured_original_keeps_uvs_and_texture():
 
 
 @requires_shared
+def test_missing_texture_image_is_a_warning(caplog):
+    with caplog.at_level(logging.WARNING, logger="rigcli"):
+        load_mesh(RIGGED / "godot_LeftHandHumanoid.gltf")
+    assert "hand.png is missing" in caplog.text
+
+
+@requires_shared
 @pytest.mark.parametrize("name", ["khronos_CesiumMan", "khronos_RiggedFigure"])
 def test_skinned_gltf_in_saved_pose_matches_its_obj(name, caplog):
     with caplog.at_level(logging.WARNING, logger="rigcli"):

@@ -131,6 +131,7 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
     kept as stored (`bind_pose`) or linear-blend skinned with the saved joint node transforms.
     """
     gltf = pygltflib.GLTF2().load(str(path))
+    warn_missing_images(gltf, path)
     geometries = list(trimesh.load(path, process=False, force="scene").geometry.values())
     primitives = [
         (index, primitive)
@@ -226,6 +227,14 @@ def read_accessor(gltf: pygltflib.GLTF2, buffers: list[bytes], index: int) -> np
     if accessor.normalized:
         return data / np.iinfo(dtype).max
     return data.astype(np.float64)
+
+
+def warn_missing_images(gltf: pygltflib.GLTF2, path: Path) -> None:
+    """trimesh drops a texture whose image file is missing without a word; say so."""
+    for image in gltf.images:
+        if image.uri and not image.uri.startswith("data:"):
+            if not (path.parent / urllib.parse.unquote(image.uri)).is_file():
+                log.warning("%s: texture image %s is missing; the model is rigged without it", path.name, image.uri)
 
 
 def buffer_bytes(gltf: pygltflib.GLTF2, buffer: pygltflib.Buffer, folder: Path) -> bytes:
