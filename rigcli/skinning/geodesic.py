@@ -1,0 +1,220 @@
+"""Volumetric geodesic distances from vertices to bones, and the skinning prior built on them.
+
+After Geodesic Voxel Binding (Dionne and de Lasa 2013): voxelize the solid, walk the 26-neighbour
+voxel graph outwards from every bone, and weight each vertex by an exponential falloff of its distances.
+Walking inside the solid is what keeps a finger from being pulled by the finger next to it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.ndimage
+import scipy.sparse
+import scipy.spatial
+from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
+
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.preprocess.remesh import solid_voxels
+from rigcli.rig import Skeleton
+
+# Half of the 26 neighbour offsets; the graph adds each edge in both directions.
+NEIGHBOURS = np.array(
+    [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) > (0, 0, 0)]
+)
+
+# Voxels a path through the grid may overshoot: each end snaps to a voxel centre.
+SLACK = 2.0
+
+# How far a leaf joint's bone reaches past it, as a fraction of its parent's bone.
+LEAF_EXTENSION = 0.5
+
+# Resolution and falloff measured best on the training set (precision, recall and L1 against artists'
+# weights). The falloff is in the unit cube's units: weights halve every 0.3% of the model's size
+# beyond the nearest bone, so blends stay about as narrow as artists paint them.
+RESOLUTION = 64
+FALLOFF = 0.004
+THRESHOLD = 0.05
+
+
+def volumetric_geodesic_distances(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    skeleton: Skeleton,
+    resolution: int = RESOLUTION,
+    margin: float = np.inf,
+) -> np.ndarray:
+    """`(V,J)` float32 shortest paths through the solid from each vertex to the bone each joint owns.
+
+    Joint j owns the segments from it to its children; a leaf's bone carries on past it. Distances are
+    in units of the longest side of the mesh's bounding box, so they do not depend on the model's
+    scale; `resolution` voxels span that side. Parts that float free of the body (eyes, accessories)
+    are bridged to their nearest neighbour, so every distance is finite, except that distances more
+    than `margin` beyond a vertex's nearest bone are left infinite: no falloff needs them, and not
+    following them keeps large solids fast.
+    """
+    cube = UnitCube.fit(vertices)
+    vertices, joints = cube.apply(vertices), cube.apply(skeleton.joints)
+
+    occupancy, origin, pitch = solid_voxels(vertices, faces, resolution)
+    cells = np.argwhere(occupancy)
+    centres = origin + pitch * cells
+    index = np.full(np.array(occupancy.shape) + 2, -1, np.int64)  # a -1 border spares bound checks
+    index[tuple((cells + 1).T)] = np.arange(len(cells))
+    graph = voxel_graph(cells, index, pitch) + bridges(occupancy, cells, index, pitch)
+    segments = owned_segments(joints, skeleton.parents)
+    graph = source_edges(graph, bone_samples(*segments, pitch / 2), centres)
+
+    offset, voxel = scipy.spatial.cKDTree(centres).query(vertices)  # each vertex's nearest voxel
+    sources = len(cells) + np.arange(len(joints))
+    # No joint more than `margin` beyond a vertex's nearest (after the slack comes off) is further.
+    nearest_bone = dijkstra(graph, indices=sources, min_only=True)[voxel] + offset
+    limit = nearest_bone.max() + margin + SLACK * pitch
+    distances = np.empty((len(vertices), len(joints)), np.float32)
+    for joint, source in enumerate(sources):
+        distances[:, joint] = dijkstra(graph, indices=source, limit=limit)[voxel] + offset
+    # Both ends of a path are off by up to a voxel, so take the slack off, but never go below the
+    # straight line: where nothing is in the way that is the exact answer.
+    distances = np.maximum(distances - SLACK * pitch, segment_distances(vertices, *segments))
+    distances[distances > distances.min(axis=1, keepdims=True) + margin] = np.inf
+    return distances.astype(np.float32)
+
+
+def geodesic_prior(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    skeleton: Skeleton,
+    resolution: int = RESOLUTION,
+    falloff: float = FALLOFF,
+    threshold: float = THRESHOLD,
+) -> np.ndarray:
+    """`(V,J)` float32 skinning weights from volumetric geodesic distances; see `weights_from_distances`."""
+    # Joints further than this beyond the nearest fall under `threshold`: skip their far paths.
+    margin = falloff * np.log(1 / threshold)
+    distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin)
+    return weights_from_distances(distances, falloff, threshold)
+
+
+def weights_from_distances(
+    distances: np.ndarray, falloff: float = FALLOFF, threshold: float = THRESHOLD
+) -> np.ndarray:
+    """`(V,J)` float32 weights decaying as `exp(-distance / falloff)`, rows summing to 1.
+
+    Influences below `threshold` of a vertex's strongest are dropped, because artists' weights are
+    sparse and a long tail of tiny influences only costs precision.
+    """
+    # Relative to the nearest joint, so the strongest weight is exactly 1 and nothing underflows.
+    weights = np.exp(-(distances - distances.min(axis=1, keepdims=True)) / falloff)
+    weights[weights < threshold] = 0.0
+    return (weights / weights.sum(axis=1, keepdims=True)).astype(np.float32)
+
+
+def voxel_graph(cells: np.ndarray, index: np.ndarray, pitch: float) -> scipy.sparse.csr_matrix:
+    """Symmetric `(N,N)` graph joining each voxel to its solid 26-neighbours at their centre distance."""
+    rows, cols, lengths = [], [], []
+    for step in NEIGHBOURS:
+        other = index[tuple((cells + 1 + step).T)]
+        keep = other >= 0
+        rows.append(np.flatnonzero(keep))
+        cols.append(other[keep])
+        lengths.append(np.full(keep.sum(), pitch * np.linalg.norm(step)))
+    return symmetric(np.concatenate(rows), np.concatenate(cols), np.concatenate(lengths), len(cells))
+
+
+def bridges(
+    occupancy: np.ndarray, cells: np.ndarray, index: np.ndarray, pitch: float
+) -> scipy.sparse.csr_matrix:
+    """Straight edges that join the 26-connected pieces of the solid along a minimum spanning tree.
+
+    Candidate pairs come from the voxel Voronoi diagram: two neighbouring empty cells whose nearest
+    solid voxels lie in different pieces; the spanning tree keeps each piece's shortest way out.
+    """
+    labels, pieces = scipy.ndimage.label(occupancy, structure=np.ones((3, 3, 3)))
+    if pieces <= 1:
+        return scipy.sparse.csr_matrix((len(cells), len(cells)))
+    nearest = scipy.ndimage.distance_transform_edt(~occupancy, return_distances=False, return_indices=True)
+    owner = index[tuple(nearest + 1)]
+    piece = labels[tuple(cells.T)] - 1
+    a = np.concatenate([np.delete(owner, -1, axis).ravel() for axis in range(3)])
+    b = np.concatenate([np.delete(owner, 0, axis).ravel() for axis in range(3)])
+    keep = piece[a] != piece[b]
+    a, b = a[keep], b[keep]
+    length = pitch * np.linalg.norm(cells[a] - cells[b], axis=1)
+    # Shortest candidate per pair of pieces: sort by length, keep each pair's first.
+    order = np.argsort(length, kind="stable")
+    pairs = np.sort(np.stack([piece[a], piece[b]], axis=1)[order], axis=1)
+    pairs, first = np.unique(pairs, axis=0, return_index=True)
+    chosen = order[first]
+    between = scipy.sparse.csr_matrix((length[chosen], pairs.T), shape=(pieces, pieces))
+    tree = minimum_spanning_tree(between).tocoo()
+    lookup = {(p, q): i for (p, q), i in zip(pairs.tolist(), chosen.tolist())}
+    picked = np.array([lookup[(p, q)] for p, q in zip(tree.row.tolist(), tree.col.tolist())])
+    return symmetric(a[picked], b[picked], length[picked], len(cells))
+
+
+def owned_segments(joints: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The bones as segments: heads `(S,3)`, tails `(S,3)` and the joint that owns each `(S,)`.
+
+    A joint owns the segments to its children. A leaf's bone carries on past it in its parent's
+    direction: a bare point would lose every vertex to the parent's bone, which ends at that same point.
+    (A lone root is a leaf without a parent: its bone is its point.)
+    """
+    child = np.flatnonzero(parents >= 0)
+    leaf = np.setdiff1d(np.arange(len(joints)), parents)
+    beyond = joints[leaf] + LEAF_EXTENSION * (joints[leaf] - joints[np.maximum(parents[leaf], 0)])
+    owner = np.concatenate([parents[child], leaf])
+    return joints[owner], np.concatenate([joints[child], beyond]), owner
+
+
+def bone_samples(
+    heads: np.ndarray, tails: np.ndarray, owner: np.ndarray, spacing: float
+) -> list[np.ndarray]:
+    """Per joint, points no further than `spacing` apart along the segments it owns (every joint owns one)."""
+    points = [[] for _ in range(owner.max() + 1)]
+    for head, tail, joint in zip(heads, tails, owner):
+        steps = int(np.ceil(np.linalg.norm(tail - head) / spacing)) + 1
+        points[joint].append(head + np.linspace(0, 1, steps)[:, None] * (tail - head))
+    return [np.concatenate(p) for p in points]
+
+
+def segment_distances(
+    points: np.ndarray, heads: np.ndarray, tails: np.ndarray, owner: np.ndarray
+) -> np.ndarray:
+    """`(P,J)` straight-line distance from each point to the nearest segment each joint owns."""
+    distances = np.full((len(points), owner.max() + 1), np.inf)
+    for head, tail, joint in zip(heads, tails, owner):
+        bone = tail - head
+        along = np.clip((points - head) @ bone / max(bone @ bone, 1e-24), 0, 1)
+        gap = np.linalg.norm(points - head - along[:, None] * bone, axis=1)
+        distances[:, joint] = np.minimum(distances[:, joint], gap)
+    return distances
+
+
+def source_edges(
+    graph: scipy.sparse.csr_matrix, samples: list[np.ndarray], centres: np.ndarray
+) -> scipy.sparse.csr_matrix:
+    """The graph with a source node per joint appended, with one-way edges into the voxels its bone touches.
+
+    Each bone sample enters the solid at its nearest voxel, at the cost of its distance to it, so a
+    bone that leaves the solid (or a joint in empty space) still counts but never comes out closer
+    than it is in straight-line distance. Edges run one way so no path can shortcut through a bone.
+    """
+    count, tree = len(centres), scipy.spatial.cKDTree(centres)
+    rows, cols, lengths = [], [], []
+    for joint, points in enumerate(samples):
+        length, voxel = tree.query(points)
+        order = np.lexsort((length, voxel))  # per voxel, its closest sample first
+        voxel, first = np.unique(voxel[order], return_index=True)
+        rows.append(np.full(len(voxel), joint))
+        cols.append(voxel)
+        lengths.append(np.maximum(length[order][first], 1e-9))  # never zero, so the edge is stored
+    size = count + len(samples)
+    sources = scipy.sparse.csr_matrix(
+        (np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))), shape=(len(samples), size)
+    )
+    graph = scipy.sparse.csr_matrix((graph.data, graph.indices, graph.indptr), shape=(count, size))
+    return scipy.sparse.vstack([graph, sources]).tocsr()
+
+
+def symmetric(a: np.ndarray, b: np.ndarray, lengths: np.ndarray, count: int) -> scipy.sparse.csr_matrix:
+    both = (np.concatenate([a, b]), np.concatenate([b, a]))
+    return scipy.sparse.csr_matrix((np.concatenate([lengths, lengths]), both), shape=(count, count))
