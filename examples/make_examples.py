@@ -7,10 +7,9 @@ Both files come from rigcli's own generator, so the example has no third-party a
 
 from pathlib import Path
 
-import numpy as np
 import trimesh
 
-from rigcli.data.synth.body import capsule_body
+from rigcli.data.synth.body import body_mesh, bone_capsules
 from rigcli.data.synth.humanoid import humanoid
 from rigcli.io.rignet import write_rignet
 
@@ -19,8 +18,7 @@ HERE = Path(__file__).resolve().parent
 
 def main() -> None:
     skeleton, radius = humanoid(height=1.7)
-    bones = skeleton.bones
-    vertices, faces = capsule_body(skeleton, np.stack([radius[bones[:, 0]], radius[bones[:, 1]]], 1), voxel=0.02)
+    vertices, faces = body_mesh(bone_capsules(skeleton, radius), voxel=0.02, blend=0.02)
     trimesh.Trimesh(vertices, faces, process=False).export(HERE / "mannequin.obj", digits=5)
     write_rignet(HERE / "mannequin_rig.txt", skeleton)
 
