@@ -1,0 +1,194 @@
+"""The skeleton generator: a point-cloud shape encoder whose tokens prefix a decoder-only transformer.
+
+Shape encoder (as Michelangelo / 3DShape2VecSet): Fourier-embedded points with normals, read by
+learned latent queries through cross-attention, refined by self-attention. Decoder (OPT-like):
+learned positions, pre-LayerNorm blocks, causal scaled-dot-product attention, a KV cache for
+generation. The sequence is [shape tokens] <bos> bone tokens... <eos>.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
+
+
+@dataclass
+class SkeletonModelConfig:
+    width: int = 256
+    heads: int = 8
+    shape_tokens: int = 64
+    encoder_layers: int = 2
+    decoder_layers: int = 6
+    fourier_frequencies: int = 8
+    max_bones: int = 100
+
+    @property
+    def max_sequence(self) -> int:
+        """Shape tokens, <bos>, 6 tokens per bone and <eos>."""
+        return self.shape_tokens + 2 + TOKENS_PER_BONE * self.max_bones
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class Attention(nn.Module):
+    """Multi-head attention; `cache` holds this layer's past keys and values during generation."""
+
+    def __init__(self, width: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.query = nn.Linear(width, width)
+        self.key_value = nn.Linear(width, 2 * width)
+        self.out = nn.Linear(width, width)
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        context: torch.Tensor | None = None,
+        causal: bool = False,
+        cache: dict | None = None,
+    ) -> torch.Tensor:
+        batch, length, width = x.shape
+        query = self.split_heads(self.query(x))
+        key, value = (self.split_heads(t) for t in self.key_value(x if context is None else context).chunk(2, dim=-1))
+        if cache is not None:
+            if "key" in cache:
+                key = torch.cat([cache["key"], key], dim=2)
+                value = torch.cat([cache["value"], value], dim=2)
+            cache["key"], cache["value"] = key, value
+        # With a cache, a single new query may see every cached key, so causality is implied.
+        is_causal = causal and query.shape[2] > 1
+        mixed = F.scaled_dot_product_attention(query, key, value, is_causal=is_causal)
+        return self.out(mixed.transpose(1, 2).reshape(batch, length, width))
+
+    def split_heads(self, t: torch.Tensor) -> torch.Tensor:
+        """`(B,L,W)` -> `(B,heads,L,W/heads)`."""
+        return t.view(t.shape[0], t.shape[1], self.heads, -1).transpose(1, 2)
+
+
+class Block(nn.Module):
+    """Pre-LayerNorm transformer block: attention then a 4x GELU MLP, each with a residual."""
+
+    def __init__(self, width: int, heads: int, cross: bool = False) -> None:
+        super().__init__()
+        self.norm_attention = nn.LayerNorm(width)
+        self.norm_context = nn.LayerNorm(width) if cross else None
+        self.attention = Attention(width, heads)
+        self.norm_mlp = nn.LayerNorm(width)
+        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False,
+                cache: dict | None = None) -> torch.Tensor:
+        context = self.norm_context(context) if self.norm_context is not None else None
+        x = x + self.attention(self.norm_attention(x), context, causal, cache)
+        return x + self.mlp(self.norm_mlp(x))
+
+
+class ShapeEncoder(nn.Module):
+    """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens."""
+
+    def __init__(self, config: SkeletonModelConfig) -> None:
+        super().__init__()
+        self.register_buffer("frequencies", math.pi * 2.0 ** torch.arange(config.fourier_frequencies))
+        features = 3 + 3 + 2 * 3 * config.fourier_frequencies
+        self.embed = nn.Linear(features, config.width)
+        self.queries = nn.Parameter(torch.randn(config.shape_tokens, config.width) * 0.02)
+        self.read = Block(config.width, config.heads, cross=True)
+        self.refine = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.encoder_layers))
+        self.norm = nn.LayerNorm(config.width)
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        xyz, normals = points[..., :3], points[..., 3:6]
+        angles = (xyz[..., None] * self.frequencies).flatten(-2)
+        features = self.embed(torch.cat([xyz, normals, angles.sin(), angles.cos()], dim=-1))
+        latents = self.read(self.queries.expand(len(points), -1, -1), context=features)
+        for block in self.refine:
+            latents = block(latents)
+        return self.norm(latents)
+
+
+class SkeletonTransformer(nn.Module):
+    """Next-token model over skeleton tokens conditioned on a prefix of shape tokens."""
+
+    def __init__(self, config: SkeletonModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.encoder = ShapeEncoder(config)
+        self.token_embedding = nn.Embedding(VOCAB_SIZE, config.width)
+        self.position_embedding = nn.Embedding(config.max_sequence, config.width)
+        self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.decoder_layers))
+        self.norm = nn.LayerNorm(config.width)
+        self.head = nn.Linear(config.width, VOCAB_SIZE, bias=False)
+
+    def decode(self, x: torch.Tensor, start: int, caches: list[dict] | None = None) -> torch.Tensor:
+        """Logits for embedded inputs `x` placed at sequence positions `start...`."""
+        positions = torch.arange(start, start + x.shape[1], device=x.device)
+        x = x + self.position_embedding(positions)
+        for i, block in enumerate(self.blocks):
+            x = block(x, causal=True, cache=None if caches is None else caches[i])
+        return self.head(self.norm(x))
+
+    def forward(self, points: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        """Mean cross-entropy of `tokens` (`(B,T)`, starting with <bos>, padded with <pad>)."""
+        shape = self.encoder(points)
+        logits = self.decode(torch.cat([shape, self.token_embedding(tokens)], dim=1), 0)
+        # The output at <bos> and each bone token predicts the token after it.
+        predicted = logits[:, shape.shape[1] : -1]
+        return F.cross_entropy(predicted.reshape(-1, VOCAB_SIZE), tokens[:, 1:].reshape(-1), ignore_index=PAD)
+
+    @torch.no_grad()
+    def generate(
+        self,
+        points: torch.Tensor,
+        temperature: float = 0.0,
+        top_k: int = 0,
+        top_p: float = 1.0,
+        generator: torch.Generator | None = None,
+    ) -> list[int]:
+        """Bone tokens for one point cloud `(N,6)`: greedy when `temperature` is 0, else sampled.
+
+        Only well-formed sequences can come out: <eos> is allowed only between bones, and the
+        sequence stops at <eos> or after `max_bones` bones.
+        """
+        caches = [{} for _ in self.blocks]
+        shape = self.encoder(points[None])
+        start = self.token_embedding(torch.tensor([[BOS]], device=points.device))
+        logits = self.decode(torch.cat([shape, start], dim=1), 0, caches)[0, -1]
+        tokens: list[int] = []
+        position = shape.shape[1] + 1
+        while len(tokens) < TOKENS_PER_BONE * self.config.max_bones:
+            allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=logits.device)
+            allowed[:BINS] = True
+            allowed[EOS] = len(tokens) % TOKENS_PER_BONE == 0 and len(tokens) > 0
+            token = pick(logits.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
+            if token == EOS:
+                break
+            tokens.append(token)
+            step = self.token_embedding(torch.tensor([[token]], device=points.device))
+            logits = self.decode(step, position, caches)[0, -1]
+            position += 1
+        return tokens
+
+
+def pick(logits: torch.Tensor, temperature: float, top_k: int, top_p: float,
+         generator: torch.Generator | None) -> int:
+    """The next token: argmax, or a sample from the temperature-scaled top-k / nucleus."""
+    if temperature <= 0:
+        return int(logits.argmax())
+    logits = logits / temperature
+    if top_k > 0:
+        threshold = torch.topk(logits, min(top_k, logits.numel())).values[-1]
+        logits = logits.masked_fill(logits < threshold, -math.inf)
+    if top_p < 1.0:
+        ordered, index = torch.sort(logits, descending=True)
+        cumulative = torch.softmax(ordered, dim=-1).cumsum(dim=-1)
+        # Keep the smallest set whose probability reaches top_p (the first token always stays).
+        drop = cumulative - torch.softmax(ordered, dim=-1) >= top_p
+        logits = logits.masked_fill(torch.zeros_like(drop).scatter(0, index, drop), -math.inf)
+    return int(torch.multinomial(torch.softmax(logits, dim=-1), 1, generator=generator))
