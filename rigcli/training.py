@@ -1,0 +1,151 @@
+"""The training loop both trainers share: AdamW with warm-up and cosine decay, clipping, bf16
+autocast, checkpoints with exact resume, periodic validation, a log file, and DistributedDataParallel
+when launched by `torchrun`.
+
+A task supplies what differs: the model, how to draw a training batch for a step, and how to
+validate. Batches are drawn from a step-seeded generator, so a resumed run sees exactly the
+batches an uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+
+log = logging.getLogger("rigcli")
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 20_000
+    batch_size: int = 16
+    learning_rate: float = 3e-4
+    min_learning_rate: float = 3e-5
+    warmup_steps: int = 500
+    weight_decay: float = 0.05
+    clip: float = 1.0
+    bf16: bool = True
+    checkpoint_every: int = 500
+    validate_every: int = 1000
+    seed: int = 0
+
+
+def learning_rate(step: int, config: TrainConfig) -> float:
+    """Linear warm-up to the peak, then cosine decay to the floor at the last step."""
+    if step < config.warmup_steps:
+        return config.learning_rate * (step + 1) / config.warmup_steps
+    progress = min(1.0, (step - config.warmup_steps) / max(1, config.steps - config.warmup_steps))
+    return config.min_learning_rate + 0.5 * (config.learning_rate - config.min_learning_rate) * (
+        1 + math.cos(math.pi * progress)
+    )
+
+
+def distributed_rank() -> tuple[int, int]:
+    """(rank, world size), joining the process group when `torchrun` started us."""
+    if "WORLD_SIZE" not in os.environ or int(os.environ["WORLD_SIZE"]) == 1:
+        return 0, 1
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def train(
+    model: torch.nn.Module,
+    model_config: dict,
+    batch: Callable[[torch.Generator, int], tuple],
+    validate: Callable[[torch.nn.Module], dict[str, float]],
+    config: TrainConfig,
+    out: Path,
+    device: str = "cpu",
+) -> Path:
+    """Train `model` (its loss is `model(*batch)`) and return the final checkpoint path.
+
+    `batch(generator, size)` draws one training batch; `validate(model)` returns metrics. Resumes
+    from `out/last.pt` when it exists. Checkpoints hold the model config, so a model can be
+    rebuilt from the file alone.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(out / "train.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    try:
+        return train_steps(model, model_config, batch, validate, config, out, device)
+    finally:
+        log.removeHandler(handler)
+        handler.close()
+
+
+def train_steps(
+    model: torch.nn.Module,
+    model_config: dict,
+    batch: Callable[[torch.Generator, int], tuple],
+    validate: Callable[[torch.nn.Module], dict[str, float]],
+    config: TrainConfig,
+    out: Path,
+    device: str,
+) -> Path:
+    rank, world = distributed_rank()
+    model.to(device)
+    optimizer = torch.optim.AdamW(
+        model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay, betas=(0.9, 0.95)
+    )
+    start = 0
+    last = out / "last.pt"
+    if last.exists():
+        state = torch.load(last, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        start = state["step"]
+        log.info("resumed from %s at step %d", last, start)
+    wrapped = DistributedDataParallel(model) if world > 1 else model
+    autocast = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16, enabled=config.bf16)
+
+    tokens_seen, clock = 0, time.perf_counter()
+    for step in range(start, config.steps):
+        generator = torch.Generator().manual_seed(config.seed * 1_000_003 + step * world + rank)
+        inputs = [t.to(device) for t in batch(generator, config.batch_size)]
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step, config)
+        with autocast:
+            loss = wrapped(*inputs)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip)
+        optimizer.step()
+        tokens_seen += sum(t.numel() for t in inputs if t.dtype == torch.long)
+        done = step + 1
+        if rank == 0 and (done % 50 == 0 or done == config.steps):
+            elapsed = time.perf_counter() - clock
+            log.info("step %d loss %.4f grad %.2f lr %.2e %.0f tokens/s", done, loss.item(), norm,
+                     learning_rate(step, config), tokens_seen / elapsed)
+            tokens_seen, clock = 0, time.perf_counter()
+        if rank == 0 and (done % config.checkpoint_every == 0 or done == config.steps):
+            save(model, optimizer, model_config, config, done, last)
+        if rank == 0 and (done % config.validate_every == 0 or done == config.steps):
+            model.eval()
+            metrics = validate(model)
+            model.train()
+            log.info("validation at step %d: %s", done, json.dumps(metrics))
+    if world > 1:
+        dist.barrier()
+    return last
+
+
+def save(model: torch.nn.Module, optimizer: torch.optim.Optimizer, model_config: dict,
+         config: TrainConfig, step: int, path: Path) -> None:
+    """Write a checkpoint atomically: a killed run never leaves a half-written one."""
+    temporary = path.with_suffix(".tmp")
+    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "model_config": model_config,
+                "train_config": asdict(config), "step": step}, temporary)
+    os.replace(temporary, path)

@@ -1,0 +1,64 @@
+"""The shared training loop: its schedule, its checkpoints, and an exact resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from rigcli.training import TrainConfig, learning_rate, train
+
+
+class Regression(torch.nn.Module):
+    def __init__(self) -> None:
+        super().__init__()
+        self.linear = torch.nn.Linear(4, 1)
+
+    def forward(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.mse_loss(self.linear(x), y)
+
+
+def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    x = torch.randn(size, 4, generator=generator)
+    return x, x @ torch.tensor([[1.0], [-2.0], [0.5], [3.0]]) + 0.1
+
+
+CONFIG = TrainConfig(steps=100, batch_size=8, learning_rate=0.2, min_learning_rate=0.01, warmup_steps=5,
+                     weight_decay=0.0, bf16=False, checkpoint_every=20, validate_every=50)
+
+
+def test_schedule_warms_up_then_decays_to_the_floor() -> None:
+    rates = [learning_rate(step, CONFIG) for step in range(CONFIG.steps)]
+    assert rates[0] < rates[4] == CONFIG.learning_rate
+    assert all(a >= b for a, b in zip(rates[5:], rates[6:]))
+    assert abs(learning_rate(CONFIG.steps, CONFIG) - CONFIG.min_learning_rate) < 1e-12
+
+
+def train_run(out: Path, draw=batch) -> Regression:
+    torch.manual_seed(0)
+    model = Regression()
+    train(model, {"kind": "test"}, draw, lambda m: {"ok": 1.0}, CONFIG, out)
+    return model
+
+
+def test_killed_then_resumed_run_matches_an_uninterrupted_one(tmp_path: Path) -> None:
+    straight = train_run(tmp_path / "straight")
+    drawn = []
+
+    def killed_at_step_25(generator: torch.Generator, size: int):
+        drawn.append(1)
+        if len(drawn) == 26:
+            raise KeyboardInterrupt  # as if the process were stopped after the step-20 checkpoint
+        return batch(generator, size)
+
+    with pytest.raises(KeyboardInterrupt):
+        train_run(tmp_path / "resumed", killed_at_step_25)
+    resumed = train_run(tmp_path / "resumed")
+    for a, b in zip(straight.parameters(), resumed.parameters()):
+        assert torch.equal(a, b)
+    assert "resumed from" in (tmp_path / "resumed" / "train.log").read_text()
+    loss = Regression.forward(straight, *batch(torch.Generator().manual_seed(99), 64)).item()
+    assert loss < 0.05
+    state = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)
+    assert state["step"] == 100 and state["model_config"] == {"kind": "test"}
