@@ -60,7 +60,66 @@ class Ellipsoid:
         return self.center - reach, self.center + reach
 
 
-Shape = Capsule | Ellipsoid
+@dataclass(frozen=True)
+class FlatEllipsoid(Ellipsoid):
+    """An ellipsoid whose distance stays near the true one however flat it is (a fin, a feather, a
+    fish's flank), where `Ellipsoid`'s bound shrinks with the thinnest axis and swells a flat shape
+    out to its bounding box under the smooth union."""
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        local = (points - self.center) @ self.rotation / self.radii
+        scaled = np.linalg.norm(local, axis=1)
+        gradient = np.linalg.norm(local / self.radii, axis=1)
+        return scaled * (scaled - 1.0) / np.maximum(gradient, 1e-12)
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box at `center` with half sizes `half_extents` along the columns of `rotation`, its edges
+    rounded by `rounding`: lids, doors, blades and the links of machines."""
+
+    joint: int
+    center: np.ndarray
+    half_extents: np.ndarray
+    rotation: np.ndarray
+    rounding: float
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        excess = np.abs((points - self.center) @ self.rotation) - (self.half_extents - self.rounding)
+        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
+        return outside + np.minimum(excess.max(axis=1), 0.0) - self.rounding
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        reach = np.abs(self.rotation) @ self.half_extents
+        return self.center - reach, self.center + reach
+
+
+@dataclass(frozen=True)
+class Disc:
+    """A cylinder of `radius` and `half_thickness` along unit `normal`, its rim rounded by
+    `rounding`: wheels, bases, turntables and the knuckles of hinges."""
+
+    joint: int
+    center: np.ndarray
+    normal: np.ndarray
+    radius: float
+    half_thickness: float
+    rounding: float
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        offset = points - self.center
+        axial = offset @ self.normal
+        radial = np.linalg.norm(offset - axial[:, None] * self.normal, axis=1)
+        excess = np.stack([radial - self.radius, np.abs(axial) - self.half_thickness], axis=1) + self.rounding
+        outside = np.linalg.norm(np.maximum(excess, 0.0), axis=1)
+        return outside + np.minimum(excess.max(axis=1), 0.0) - self.rounding
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        reach = self.radius * np.sqrt(1.0 - self.normal**2) + self.half_thickness * np.abs(self.normal)
+        return self.center - reach, self.center + reach
+
+
+Shape = Capsule | Ellipsoid | FlatEllipsoid | Box | Disc
 
 
 def smooth_min(a: np.ndarray, b: np.ndarray, blend: float) -> np.ndarray:
