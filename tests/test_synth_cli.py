@@ -1,0 +1,25 @@
+"""`python -m rigcli.data.synth`: one model per family, each a GLB that real consumers accept."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import RIGCHECK
+from rigcli.data.synth.generate import FAMILIES
+
+
+@pytest.mark.skipif(not RIGCHECK.is_file(), reason="rigcheck is not present")
+def test_one_glb_per_family_passes_rigcheck(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "rigcli.data.synth", "--n", "8", "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    written = sorted(tmp_path.glob("*.glb"))
+    assert sorted(p.name.rsplit("_", 1)[0] for p in written) == sorted(FAMILIES)
+    for path in written:
+        check = subprocess.run(["bash", str(RIGCHECK), str(path), str(tmp_path / "report")],
+                               capture_output=True, text=True, timeout=600)
+        assert check.returncode == 0, check.stdout + check.stderr
