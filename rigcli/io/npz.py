@@ -3,7 +3,8 @@
 Each dict holds `vertices (V,3)`, `faces (F,3)`, `normals (V,3)` (vertex normals), `joints (J,3)`,
 `bones (B,2)` (parent, child), `root_index`, `uuid`, `joint_names`, `pc_w_norm (N,6)` (surface
 points and normals, float16), and the skinning weights as COO triplets `skinning_weights_value`,
-`skinning_weights_row`, `skinning_weights_col` with `skinning_weights_shape (V,J)`. MagicArticulate's
+`skinning_weights_row`, `skinning_weights_col` with `skinning_weights_shape (V,J)`, and, when rigcli
+knows it, the model's `category` (the released shards have none). MagicArticulate's
 own save script spells the triplet keys `_rows`/`_cols`; both spellings are read.
 The files are pickles: read only shards from a source you trust.
 """
@@ -24,11 +25,13 @@ from rigcli.rig import Mesh, Rig, Skeleton
 
 @dataclass
 class Sample:
-    """One model of a shard: its rig (sparse weights), its point cloud with normals (N,6) or None, its id."""
+    """One model of a shard: its rig (sparse weights), its point cloud with normals (N,6) or None, its
+    id, and its category ("" when the shard has none)."""
 
     rig: Rig
     points: np.ndarray | None
     uuid: str
+    category: str = ""
 
 
 def read_articulation_npz(path: str | os.PathLike) -> list[Sample]:
@@ -62,7 +65,8 @@ def sample_from_record(record: dict, path: Path, index: int) -> Sample:
         points = record.get("pc_w_norm")
     except (KeyError, ValueError, TypeError, IndexError, SkeletonError) as error:
         raise InputError(f"{path}: sample {index} ({uuid}) is malformed: {error}") from None
-    return Sample(rig, None if points is None else np.asarray(points, np.float32), uuid)
+    points = None if points is None else np.asarray(points, np.float32)
+    return Sample(rig, points, uuid, str(record.get("category", "")))
 
 
 def write_articulation_npz(path: str | os.PathLike, samples: list[Sample]) -> None:
@@ -90,6 +94,8 @@ def record_from_sample(sample: Sample) -> dict:
         "skinning_weights_col": weights.col.astype(np.int64),
         "skinning_weights_shape": weights.shape,
     }
+    if sample.category:
+        record["category"] = sample.category
     if sample.points is not None:
         record["pc_w_norm"] = np.asarray(sample.points, np.float16)
     return record

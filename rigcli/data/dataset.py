@@ -1,0 +1,43 @@
+"""Training samples from a folder of Articulation-XL2.0 NPZ shards (rigcli builds or the released data)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+from torch.utils.data import Dataset
+
+from rigcli.errors import InputError
+from rigcli.io.npz import Sample, read_articulation_npz
+
+
+def shard_paths(folder: str | os.PathLike) -> list[Path]:
+    """The folder's `*.npz` shards in name order; `InputError` if it has none."""
+    paths = sorted(Path(folder).glob("*.npz"))
+    if not paths:
+        raise InputError(f"{folder} holds no .npz shards")
+    return paths
+
+
+def iter_samples(folder: str | os.PathLike) -> Iterator[Sample]:
+    """Every sample, one shard in memory at a time."""
+    for path in shard_paths(folder):
+        yield from read_articulation_npz(path)
+
+
+def load_shards(folder: str | os.PathLike) -> list[Sample]:
+    return list(iter_samples(folder))
+
+
+class RigDataset(Dataset):
+    """All samples of a folder's shards, in memory; item i is a `Sample`."""
+
+    def __init__(self, folder: str | os.PathLike) -> None:
+        self.samples = load_shards(folder)
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def __getitem__(self, index: int) -> Sample:
+        return self.samples[index]
