@@ -1,0 +1,77 @@
+"""`rig-train skeleton --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+
+Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train skeleton ...`
+trains with DistributedDataParallel on N GPUs or processes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import torch
+
+from rigcli.cli.common import run
+from rigcli.io.atomic import atomic_output
+from rigcli.skeleton.model import SkeletonModelConfig
+from rigcli.skeleton.tokens import ORDERINGS
+from rigcli.training import TrainConfig
+
+FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
+
+
+@click.group(name="rig-train")
+def command() -> None:
+    """Train rigcli's models with rigcli's own training code."""
+
+
+@command.command()
+@click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build).")
+@click.option("--out", type=click.Path(path_type=Path), help="Run folder: checkpoints and train.log.")
+@click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True)
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ...")
+@click.option("--steps", default=TrainConfig.steps, show_default=True)
+@click.option("--batch-size", default=TrainConfig.batch_size, show_default=True)
+@click.option("--lr", "learning_rate", default=TrainConfig.learning_rate, show_default=True)
+@click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True)
+@click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True)
+@click.option("--validate-every", default=TrainConfig.validate_every, show_default=True)
+@click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast.")
+@click.option("--width", default=SkeletonModelConfig.width, show_default=True)
+@click.option("--heads", default=SkeletonModelConfig.heads, show_default=True)
+@click.option("--decoder-layers", default=SkeletonModelConfig.decoder_layers, show_default=True)
+@click.option("--encoder-layers", default=SkeletonModelConfig.encoder_layers, show_default=True)
+@click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
+@click.option("--points", "point_count", default=4096, show_default=True, help="Points per sample in training.")
+@click.option("--exclude-prefix", multiple=True,
+              help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
+@click.option("--seed", default=0, show_default=True)
+def skeleton(data: Path, out: Path | None, ordering: str, device: str, point_count: int, width: int, heads: int,
+             decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
+             **train_options) -> None:
+    """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
+    from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
+
+    model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens,
+                                       encoder_layers=encoder_layers, decoder_layers=decoder_layers)
+    out = out or Path("runs") / f"skeleton_{ordering}"
+    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device, point_count,
+                   exclude=exclude_prefix)
+
+
+@command.command()
+@click.argument("checkpoint", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("output", type=click.Path(path_type=Path))
+def export(checkpoint: Path, output: Path) -> None:
+    """Write CHECKPOINT's model weights and config (no optimizer state) to OUTPUT for weights/."""
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    with atomic_output(output) as temporary:
+        torch.save({"model": state["model"], "model_config": state["model_config"], "step": state["step"]}, temporary)
+
+
+def main() -> None:
+    run(command)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,22 @@
+"""The paper's frame: its tokens sort joints with z vertical, while rigcli's data is Y-up (glTF).
+
+Both the points the encoder reads and the joints the tokens hold are in the paper's frame inside
+the model; everything outside it is Y-up. These two maps are the only place the frames meet.
+"""
+
+import numpy as np
+
+# (x, y, z) Y-up -> (x, -z, y) Z-up: a proper rotation, so normals map the same way.
+Y_UP_TO_PAPER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def to_paper_frame(points: np.ndarray) -> np.ndarray:
+    """Y-up `(..., 3k)` coordinates (points, or points then normals) into the Z-up paper frame."""
+    points = np.asarray(points, np.float64)
+    return (points.reshape(*points.shape[:-1], -1, 3) @ Y_UP_TO_PAPER.T).reshape(points.shape)
+
+
+def from_paper_frame(points: np.ndarray) -> np.ndarray:
+    """The inverse of `to_paper_frame`."""
+    points = np.asarray(points, np.float64)
+    return (points.reshape(*points.shape[:-1], -1, 3) @ Y_UP_TO_PAPER).reshape(points.shape)

@@ -1,0 +1,63 @@
+"""From a mesh to a skeleton in the mesh's own frame, with the trained transformer."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from rigcli.errors import RigcliError, SkeletonError
+from rigcli.preprocess.sample import prepare_points
+from rigcli.rig import Mesh, Skeleton
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
+from rigcli.skeleton.postprocess import postprocess
+from rigcli.skeleton.tokens import decode
+
+WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
+
+
+def weights_path(ordering: str) -> Path:
+    return WEIGHTS / f"skeleton_{ordering}.pt"
+
+
+def load_model(path: str | os.PathLike) -> tuple[SkeletonTransformer, str]:
+    """The model and its ordering from a checkpoint (config inside; optimizer state ignored)."""
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    config = dict(state["model_config"])
+    config.pop("kind")
+    ordering = config.pop("ordering")
+    model = SkeletonTransformer(SkeletonModelConfig(**config))
+    model.load_state_dict(state["model"])
+    return model.eval(), ordering
+
+
+def generate_skeleton(
+    mesh: Mesh,
+    model: SkeletonTransformer,
+    ordering: str,
+    seed: int = 0,
+    attempts: int = 4,
+    point_count: int = 8192,
+) -> Skeleton:
+    """The model's skeleton for `mesh`, in the mesh's frame and units.
+
+    The first attempt is greedy (as the paper); if its tokens make no skeleton, later attempts
+    sample with the next seeds. Raises `RigcliError` when every attempt fails.
+    """
+    points, cube = prepare_points(mesh.vertices, mesh.faces, count=point_count, seed=seed)
+    cloud = to_paper_frame(points)
+    inputs = torch.tensor(cloud, dtype=torch.float32)
+    for attempt in range(attempts):
+        generator = torch.Generator().manual_seed(seed + attempt)
+        tokens = model.generate(inputs, temperature=0.0 if attempt == 0 else 0.7, top_p=0.95, generator=generator)
+        try:
+            joints, bones = decode(tokens)
+            skeleton = postprocess(joints, bones, root=0 if ordering == "hier" else None,
+                                   centroid=cloud[:, :3].mean(axis=0))
+        except SkeletonError:
+            continue
+        joints = cube.invert(from_paper_frame(skeleton.joints))
+        return Skeleton(joints, skeleton.parents, skeleton.names)
+    raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")

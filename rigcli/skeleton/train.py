@@ -1,0 +1,136 @@
+"""Training the skeleton transformer on dataset shards: batches, augmentation, validation.
+
+Shards hold each sample's points, mesh and skeleton in one Y-up unit cube (see rigcli/data/build.py);
+here they move into the paper's frame, are augmented as the paper does (rotation about the
+vertical, scale, shift), and become token sequences in the chosen ordering.
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rigcli.data.dataset import load_shards
+from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
+from rigcli.errors import SkeletonError
+from rigcli.io.npz import Sample
+from rigcli.rig import Skeleton
+from rigcli.skeleton.frames import to_paper_frame
+from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
+from rigcli.skeleton.postprocess import postprocess
+from rigcli.skeleton.tokens import PAD, decode, encode, with_markers
+from rigcli.training import TrainConfig, train
+
+
+def is_validation(sample: Sample, percent: int) -> bool:
+    """A stable held-out split by id: the same samples are held out in every run."""
+    return zlib.crc32(sample.uuid.encode()) % 100 < percent
+
+
+def paper_frame(sample: Sample) -> tuple[np.ndarray, Skeleton]:
+    """The sample's points with normals `(N,6)` and skeleton, in the paper's Z-up unit cube."""
+    skeleton = sample.rig.skeleton
+    return to_paper_frame(sample.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names)
+
+
+def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Turn about the vertical (z), refit to the unit cube, then shrink and shift inside it."""
+    angle = rng.uniform(0, 2 * np.pi)
+    c, s = np.cos(angle), np.sin(angle)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    xyz, normals, joints = points[:, :3] @ turn.T, points[:, 3:] @ turn.T, joints @ turn.T
+    low, high = xyz.min(axis=0), xyz.max(axis=0)
+    scale = rng.uniform(0.8, 1.0) / (high - low).max()
+    shift = rng.uniform(-1, 1, size=3) * (0.5 - scale * (high - low) / 2)
+    center = (low + high) / 2
+    return np.concatenate([(xyz - center) * scale + shift, normals], axis=1), (joints - center) * scale + shift
+
+
+def make_batch(samples: list[Sample], ordering: str, point_count: int, augmented: bool):
+    """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator."""
+
+    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
+        points, sequences = [], []
+        for index in rng.integers(0, len(samples), size=size):
+            cloud, skeleton = paper_frame(samples[index])
+            cloud = cloud[rng.choice(len(cloud), size=point_count, replace=False)]
+            joints = skeleton.joints
+            if augmented:
+                cloud, joints = augment(cloud, joints, rng)
+            points.append(cloud)
+            sequences.append(with_markers(encode(Skeleton(joints, skeleton.parents, skeleton.names), ordering)))
+        tokens = np.full((size, max(map(len, sequences))), PAD)
+        for row, sequence in zip(tokens, sequences):
+            row[: len(sequence)] = sequence
+        return torch.tensor(np.stack(points), dtype=torch.float32), torch.tensor(tokens)
+
+    return batch
+
+
+def validation(samples: list[Sample], ordering: str, point_count: int, generated: int):
+    """A function scoring a model: mean loss on every held-out sample, CD metrics on `generated`."""
+    draw = make_batch(samples, ordering, point_count, augmented=False)
+
+    def validate(model: SkeletonTransformer) -> dict[str, float]:
+        device = next(model.parameters()).device
+        with torch.no_grad():
+            losses = [model(*(t.to(device) for t in draw(torch.Generator().manual_seed(i), 1))).item()
+                      for i in range(len(samples))]
+        scores = {"loss": float(np.mean(losses)) if losses else float("nan")}
+        distances, failed = [], 0
+        for sample in samples[:generated]:
+            cloud, truth = paper_frame(sample)
+            tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device))
+            try:
+                joints, bones = decode(tokens)
+                predicted = postprocess(joints, bones, root=0 if ordering == "hier" else None,
+                                        centroid=cloud[:, :3].mean(axis=0))
+            except SkeletonError:
+                failed += 1
+                continue
+            distances.append([100 * f(predicted, truth) for f in (cd_j2j, cd_j2b, cd_b2b)])
+        if distances:
+            scores.update(zip(("cd_j2j", "cd_j2b", "cd_b2b"), np.mean(distances, axis=0).tolist()))
+        scores["failed"] = failed
+        return scores
+
+    return validate
+
+
+def train_skeleton(
+    data: Path,
+    out: Path,
+    ordering: str,
+    model_config: SkeletonModelConfig,
+    config: TrainConfig,
+    device: str = "cpu",
+    point_count: int = 4096,
+    validation_percent: int = 3,
+    generated: int = 32,
+    exclude: tuple[str, ...] = (),
+) -> Path:
+    """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
+    returns the last checkpoint."""
+    samples = [
+        s for s in load_shards(data)
+        if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
+    ]
+    held_out = [s for s in samples if is_validation(s, validation_percent)]
+    training = [s for s in samples if not is_validation(s, validation_percent)]
+    if not training:
+        raise SkeletonError(f"no usable training samples under {data}")
+    torch.manual_seed(config.seed)
+    model = SkeletonTransformer(model_config)
+    return train(
+        model,
+        {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
+        make_batch(training, ordering, point_count, augmented=True),
+        validation(held_out, ordering, point_count, generated),
+        config,
+        out,
+        device,
+    )

@@ -1,0 +1,45 @@
+"""Frames stay straight end to end: a model that memorized one skeleton gives it back in the
+mesh's own frame and units (the paper's released code once mixed these frames up)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from rigcli.data.build import unit_cube_sample
+from rigcli.data.synth.generate import generate
+from rigcli.eval.skeleton import cd_j2j
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.generate import generate_skeleton
+from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
+from rigcli.skeleton.train import make_batch
+
+
+def test_paper_frame_is_z_up_and_invertible() -> None:
+    up = np.array([[0.0, 1.0, 0.0, 0.0, 1.0, 0.0]])  # a point and a normal, both up in Y-up
+    assert np.allclose(to_paper_frame(up), [[0, 0, 1, 0, 0, 1]])
+    points = np.random.default_rng(0).normal(size=(5, 3))
+    assert np.allclose(from_paper_frame(to_paper_frame(points)), points)
+
+
+def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
+    sample = generate(7, "mechanism")  # placed at a random scale, offset and orientation
+    rig = sample.rig
+    stored = unit_cube_sample(rig, "one", sample.category)
+    torch.manual_seed(0)
+    config = SkeletonModelConfig(width=96, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
+                                 fourier_frequencies=4, max_bones=20)
+    model = SkeletonTransformer(config)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    draw = make_batch([stored], "hier", point_count=256, augmented=False)
+    for step in range(300):
+        loss = model(*draw(torch.Generator().manual_seed(step), 2))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", point_count=256)
+    cube = UnitCube.fit(rig.mesh.vertices)
+    # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
+    assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
+    assert len(skeleton) == len(rig.skeleton)
