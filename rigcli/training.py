@@ -9,12 +9,13 @@ batches an uninterrupted one would have.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -75,26 +76,26 @@ def train(
     rebuilt from the file alone.
     """
     out.mkdir(parents=True, exist_ok=True)
-    handler = logging.FileHandler(out / "train.log")
+    with log_file(out / "train.log"):
+        return train_steps(model, model_config, batch, validate, config, out, device)
+
+
+@contextlib.contextmanager
+def log_file(path: Path) -> Iterator[None]:
+    """Progress lines go to `path` (as well as wherever the command sends them) while training."""
+    handler = logging.FileHandler(path)
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
     log.addHandler(handler)
     log.setLevel(logging.INFO)
     try:
-        return train_steps(model, model_config, batch, validate, config, out, device)
+        yield
     finally:
         log.removeHandler(handler)
         handler.close()
 
 
-def train_steps(
-    model: torch.nn.Module,
-    model_config: dict,
-    batch: Callable[[torch.Generator, int], tuple],
-    validate: Callable[[torch.nn.Module], dict[str, float]],
-    config: TrainConfig,
-    out: Path,
-    device: str,
-) -> Path:
+def train_steps(model, model_config, batch, validate, config, out, device) -> Path:
+    """The loop itself; see `train`."""
     rank, world = distributed_rank()
     model.to(device)
     optimizer = torch.optim.AdamW(
