@@ -29,7 +29,7 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
     stored = unit_cube_sample(rig, "one", sample.category)
     torch.manual_seed(0)
     config = SkeletonModelConfig(width=96, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
-                                 fourier_frequencies=4, max_bones=20)
+                                 fourier_frequencies=4, max_bones=20, points=256)
     model = SkeletonTransformer(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
     draw = make_batch([stored], "hier", point_count=256, augmented=False)
@@ -38,7 +38,7 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", point_count=256)
+    skeleton = generate_skeleton(rig.mesh, model.eval(), "hier")
     cube = UnitCube.fit(rig.mesh.vertices)
     # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
     assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0

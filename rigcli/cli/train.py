@@ -42,21 +42,21 @@ def command() -> None:
 @click.option("--decoder-layers", default=SkeletonModelConfig.decoder_layers, show_default=True)
 @click.option("--encoder-layers", default=SkeletonModelConfig.encoder_layers, show_default=True)
 @click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
-@click.option("--points", "point_count", default=4096, show_default=True, help="Points per sample in training.")
+@click.option("--points", default=SkeletonModelConfig.points, show_default=True,
+              help="Surface points the encoder reads (in training and at inference).")
 @click.option("--exclude-prefix", multiple=True,
               help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
 @click.option("--seed", default=0, show_default=True)
-def skeleton(data: Path, out: Path | None, ordering: str, device: str, point_count: int, width: int, heads: int,
+def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
              **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
-    model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens,
+    model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
                                        encoder_layers=encoder_layers, decoder_layers=decoder_layers)
     out = out or Path("runs") / f"skeleton_{ordering}"
-    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device, point_count,
-                   exclude=exclude_prefix)
+    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix)
 
 
 @command.command()

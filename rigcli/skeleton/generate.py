@@ -39,14 +39,13 @@ def generate_skeleton(
     ordering: str,
     seed: int = 0,
     attempts: int = 4,
-    point_count: int = 8192,
 ) -> Skeleton:
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
     The first attempt is greedy (as the paper); if its tokens make no skeleton, later attempts
     sample with the next seeds. Raises `RigcliError` when every attempt fails.
     """
-    points, cube = prepare_points(mesh.vertices, mesh.faces, count=point_count, seed=seed)
+    points, cube = prepare_points(mesh.vertices, mesh.faces, count=model.config.points, seed=seed)
     cloud = to_paper_frame(points)
     inputs = torch.tensor(cloud, dtype=torch.float32)
     for attempt in range(attempts):

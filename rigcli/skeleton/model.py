@@ -27,6 +27,7 @@ class SkeletonModelConfig:
     decoder_layers: int = 6
     fourier_frequencies: int = 8
     max_bones: int = 100
+    points: int = 4096  # surface points the encoder reads, in training and at inference
 
     @property
     def max_sequence(self) -> int:

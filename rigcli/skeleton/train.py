@@ -108,7 +108,6 @@ def train_skeleton(
     model_config: SkeletonModelConfig,
     config: TrainConfig,
     device: str = "cpu",
-    point_count: int = 4096,
     validation_percent: int = 3,
     generated: int = 32,
     exclude: tuple[str, ...] = (),
@@ -128,8 +127,8 @@ def train_skeleton(
     return train(
         model,
         {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
-        make_batch(training, ordering, point_count, augmented=True),
-        validation(held_out, ordering, point_count, generated),
+        make_batch(training, ordering, model_config.points, augmented=True),
+        validation(held_out, ordering, model_config.points, generated),
         config,
         out,
         device,
