@@ -1,0 +1,74 @@
+"""Skeleton quality of the template-free geometric baseline, the bar a learned skeleton must clear.
+
+    python benchmarks/skeleton_baselines.py [--data ../shared/data/rigged] [--limit N] [--json out.json]
+
+For every NAME.obj + NAME_rig.txt in the folder: the curve skeleton of the voxelized solid
+(`rigcli.skeleton.geometric`) scored against the artist's skeleton by CD-J2J, CD-J2B and CD-B2B (x100
+in the unit cube of the mesh), with joint counts and seconds per model. Literature on ModelsResource,
+CD-J2J: a geometric heuristic 4.7, Pinocchio 6.85, RigNet 4.14, MagicArticulate 3.34. Tune on
+data/train; data/rigged is the test set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from rigcli.eval.skeleton import skeleton_metrics
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+METRICS = ("cd_j2j", "cd_j2b", "cd_b2b")
+
+
+def model_names(folder: Path, limit: int | None) -> list[str]:
+    """The folder's rigged models, or `limit` of them spread evenly over its (source-sorted) names."""
+    names = sorted(p.name[: -len("_rig.txt")] for p in folder.glob("*_rig.txt"))
+    if limit is not None and limit < len(names):
+        names = [names[i] for i in np.linspace(0, len(names) - 1, limit).round().astype(int)]
+    return names
+
+
+def evaluate(folder: Path, name: str, resolution: int) -> dict:
+    mesh = load_mesh(folder / f"{name}.obj")
+    truth, _ = read_rignet(folder / f"{name}_rig.txt")
+    start = time.perf_counter()
+    predicted = geometric_skeleton(mesh.vertices, mesh.faces, resolution)
+    seconds = time.perf_counter() - start
+    metrics = skeleton_metrics(predicted, truth, UnitCube.fit(mesh.vertices))
+    return {"joints": len(predicted), "truth_joints": len(truth), "seconds": seconds, **metrics}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--limit", type=int, help="evaluate this many models, spread over the folder")
+    parser.add_argument("--resolution", type=int, default=RESOLUTION)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+
+    rows = {name: evaluate(args.data, name, args.resolution) for name in model_names(args.data, args.limit)}
+    columns = ("joints", "truth_joints", "seconds", *METRICS)
+    mean = {key: float(np.mean([row[key] for row in rows.values()])) for key in columns}
+
+    table = Table(title=f"geometric skeleton baseline (resolution {args.resolution}) on {args.data}")
+    for column in ("model", "J", "GT J", "s", "CD-J2J", "CD-J2B", "CD-B2B"):
+        table.add_column(column, justify="left" if column == "model" else "right")
+    for name, row in [*rows.items(), ("mean", mean)]:
+        table.add_row(name, *(f"{row[key]:.0f}" for key in columns[:2]), *(f"{row[key]:.2f}" for key in columns[2:]))
+    Console(width=120).print(table)
+    if args.json:
+        args.json.write_text(json.dumps({"resolution": args.resolution, "models": rows, "mean": mean}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
