@@ -13,7 +13,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.generate import generate_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.train import make_batch
+from rigcli.skeleton.train import Example, make_batch
 
 
 def test_paper_frame_is_z_up_and_invertible() -> None:
@@ -27,12 +27,13 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
     sample = generate(7, "mechanism")  # placed at a random scale, offset and orientation
     rig = sample.rig
     stored = unit_cube_sample(rig, "one", sample.category)
+    example = Example(stored.points, stored.rig.skeleton, stored.uuid)
     torch.manual_seed(0)
     config = SkeletonModelConfig(width=96, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
                                  fourier_frequencies=4, max_bones=20, points=256)
     model = SkeletonTransformer(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
-    draw = make_batch([stored], "hier", point_count=256, augmented=False)
+    draw = make_batch([example], "hier", point_count=256, augmented=False)
     for step in range(300):
         loss = model(*draw(torch.Generator().manual_seed(step), 2))
         optimizer.zero_grad()

@@ -8,15 +8,15 @@ vertical, scale, shift), and become token sequences in the chosen ordering.
 from __future__ import annotations
 
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from rigcli.data.dataset import load_shards
+from rigcli.data.dataset import iter_samples
 from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
 from rigcli.errors import SkeletonError
-from rigcli.io.npz import Sample
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
@@ -25,15 +25,25 @@ from rigcli.skeleton.tokens import PAD, decode, encode, with_markers
 from rigcli.training import TrainConfig, train
 
 
-def is_validation(sample: Sample, percent: int) -> bool:
+@dataclass(frozen=True)
+class Example:
+    """What the skeleton model learns from: a shard sample's points `(N,6)` and skeleton, in their
+    shared Y-up unit cube (the mesh and weights stay on disk: a few GB for a 6k-sample build)."""
+
+    points: np.ndarray
+    skeleton: Skeleton
+    uuid: str
+
+
+def is_validation(example: Example, percent: int) -> bool:
     """A stable held-out split by id: the same samples are held out in every run."""
-    return zlib.crc32(sample.uuid.encode()) % 100 < percent
+    return zlib.crc32(example.uuid.encode()) % 100 < percent
 
 
-def paper_frame(sample: Sample) -> tuple[np.ndarray, Skeleton]:
-    """The sample's points with normals `(N,6)` and skeleton, in the paper's Z-up unit cube."""
-    skeleton = sample.rig.skeleton
-    return to_paper_frame(sample.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names)
+def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton]:
+    """The example's points with normals `(N,6)` and skeleton, in the paper's Z-up unit cube."""
+    skeleton = example.skeleton
+    return to_paper_frame(example.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names)
 
 
 def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -49,7 +59,7 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) ->
     return np.concatenate([(xyz - center) * scale + shift, normals], axis=1), (joints - center) * scale + shift
 
 
-def make_batch(samples: list[Sample], ordering: str, point_count: int, augmented: bool):
+def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool):
     """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator."""
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -71,7 +81,7 @@ def make_batch(samples: list[Sample], ordering: str, point_count: int, augmented
     return batch
 
 
-def validation(samples: list[Sample], ordering: str, point_count: int, generated: int):
+def validation(samples: list[Example], ordering: str, point_count: int, generated: int):
     """A function scoring a model: mean loss on every held-out sample, CD metrics on `generated`."""
     draw = make_batch(samples, ordering, point_count, augmented=False)
 
@@ -115,7 +125,7 @@ def train_skeleton(
     """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
     returns the last checkpoint."""
     samples = [
-        s for s in load_shards(data)
+        Example(s.points, s.rig.skeleton, s.uuid) for s in iter_samples(data)
         if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
     ]
     held_out = [s for s in samples if is_validation(s, validation_percent)]
