@@ -1,0 +1,89 @@
+"""Skeleton generation: quality, time and memory of a trained model on every model of a folder.
+
+    python benchmarks/skeleton.py [--model weights/skeleton_spatial.pt] [--data ../shared/data/rigged]
+
+Per model: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its `_rig.txt`,
+point preparation and encoder time, decoding speed in tokens per second, and the process's
+peak resident memory at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from rigcli.errors import RigcliError
+from rigcli.eval.skeleton import skeleton_metrics
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.preprocess.sample import prepare_points
+from rigcli.skeleton.frames import to_paper_frame
+from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, default=weights_path("spatial"))
+    parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    model, ordering = load_model(args.model)
+    torch.set_grad_enabled(False)
+
+    rows = {}
+    for rig_path in sorted(args.data.glob("*_rig.txt")):
+        name = rig_path.name[: -len("_rig.txt")]
+        mesh = load_mesh(args.data / f"{name}.obj")
+        truth, _ = read_rignet(rig_path)
+        start = time.perf_counter()
+        points, _ = prepare_points(mesh.vertices, mesh.faces, count=model.config.points)
+        prepared = time.perf_counter()
+        model.encoder(torch.tensor(to_paper_frame(points), dtype=torch.float32)[None])
+        encoded = time.perf_counter()
+        tokens = model.generate(torch.tensor(to_paper_frame(points), dtype=torch.float32))
+        decoded = time.perf_counter()
+        try:
+            skeleton = generate_skeleton(mesh, model, ordering)
+            scores = skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))
+        except RigcliError:
+            scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
+            skeleton = None
+        rows[name] = {
+            **scores,
+            "joints": len(skeleton) if skeleton else 0,
+            "true_joints": len(truth),
+            "prepare_s": prepared - start,
+            "encoder_s": encoded - prepared,
+            "tokens_per_s": len(tokens) / max(decoded - encoded, 1e-9),
+            "total_s": time.perf_counter() - start,
+        }
+
+    table = Table(title=f"{args.model.name} ({ordering}) on {args.data}")
+    columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "prepare_s", "encoder_s", "tokens_per_s", "total_s"]
+    table.add_column("model")
+    for column in columns:
+        table.add_column(column, justify="right")
+    for name, row in rows.items():
+        table.add_row(name, *(f"{row[c]:.2f}" if isinstance(row[c], float) else str(row[c]) for c in columns))
+    mean = {c: float(np.nanmean([r[c] for r in rows.values()])) for c in columns}
+    table.add_row("mean", *(f"{mean[c]:.2f}" for c in columns))
+    Console(width=160).print(table)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak resident memory {peak:.0f} MiB; {sum(np.isnan(r['cd_j2j']) for r in rows.values())} failures")
+    if args.json:
+        args.json.write_text(json.dumps({"models": rows, "mean": mean, "peak_mib": peak}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
