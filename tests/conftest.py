@@ -1,5 +1,7 @@
 """Shared fixtures: the development data in ../shared, skipped cleanly when it is absent."""
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,16 @@ UNRIGGED = SHARED / "data" / "unrigged"
 RIGCHECK = SHARED / "tools" / "rigcheck" / "check.sh"
 
 requires_shared = pytest.mark.skipif(not RIGGED.is_dir(), reason="../shared data is not present")
+requires_rigcheck = pytest.mark.skipif(
+    not RIGCHECK.is_file() or shutil.which("node") is None, reason="rigcheck (and node) are not present"
+)
+
+
+def assert_rigcheck_passes(path: Path, report: Path) -> str:
+    """Run the real consumers (validator, three.js, Blender) on a rigged file; their summary lines."""
+    result = subprocess.run(["bash", str(RIGCHECK), str(path), str(report)], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return result.stdout
 
 
 def rigged_models() -> list[str]:

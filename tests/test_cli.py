@@ -14,7 +14,7 @@ import pygltflib
 import pytest
 import trimesh
 
-from conftest import RIGCHECK, RIGGED, requires_shared
+from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN = EXAMPLES / "mannequin.obj"
@@ -47,13 +47,11 @@ def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == [output]
 
 
-@pytest.mark.skipif(not RIGCHECK.is_file(), reason="rigcheck is not present")
+@requires_rigcheck
 def test_example_passes_rigcheck(tmp_path: Path) -> None:
     output = tmp_path / "mannequin.glb"
     assert rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output).returncode == 0
-    check = subprocess.run(["bash", str(RIGCHECK), str(output), str(tmp_path / "report")],
-                           capture_output=True, text=True, timeout=600)
-    assert check.returncode == 0, check.stdout + check.stderr
+    assert_rigcheck_passes(output, tmp_path / "report")
 
 
 def test_without_skeleton_says_no_model_and_exits_2(tmp_path: Path) -> None:

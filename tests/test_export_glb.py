@@ -1,5 +1,3 @@
-import shutil
-import subprocess
 
 import numpy as np
 import pygltflib
@@ -9,7 +7,7 @@ from PIL import Image
 from scipy.spatial import cKDTree
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
-from conftest import RIGCHECK, RIGGED, requires_shared
+from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
 from rigcli.export.glb import influences, write_glb
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -238,7 +236,7 @@ def test_textured_original_keeps_its_texture(tmp_path):
 
 
 @requires_shared
-@pytest.mark.skipif(not RIGCHECK.is_file() or shutil.which("node") is None, reason="rigcheck needs node")
+@requires_rigcheck
 @pytest.mark.parametrize(
     "name, file, max_influences",
     [
@@ -251,5 +249,4 @@ def test_rigcheck_accepts(tmp_path, name, file, max_influences):
     rig = cesium_man() if name == "cesium" else obj_rig(name)
     path = tmp_path / file
     write_glb(path, rig, max_influences)
-    result = subprocess.run(["bash", str(RIGCHECK), str(path), str(tmp_path)], capture_output=True, text=True)
-    assert result.returncode == 0, result.stdout + result.stderr
+    assert_rigcheck_passes(path, tmp_path)

@@ -2,29 +2,21 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pygltflib
 import pytest
 
-from conftest import RIGCHECK, RIGGED, rigged_models, requires_shared
+from conftest import RIGGED, assert_rigcheck_passes, rigged_models, requires_rigcheck, requires_shared
 from rigcli.export.glb import write_glb
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import rig_mesh
 
-pytestmark = [requires_shared, pytest.mark.skipif(not RIGCHECK.is_file(), reason="rigcheck is not present")]
+pytestmark = [requires_shared, requires_rigcheck]
 
 # godot_LeftHandHumanoid.gltf names a texture, hand.png, that is not shipped beside it.
 TEXTURED_ORIGINALS = ["khronos_CesiumMan.glb", "khronos_Fox.glb", "godot_platformer_player.glb"]
-
-
-def rigcheck(path: Path, report: Path) -> str:
-    result = subprocess.run(["bash", str(RIGCHECK), str(path), str(report)],
-                            capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stdout + result.stderr
-    return result.stdout
 
 
 @pytest.mark.parametrize("name", rigged_models())
@@ -33,7 +25,7 @@ def test_rigged_with_own_skeleton_passes_rigcheck(tmp_path: Path, name: str) -> 
     skeleton, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
     output = tmp_path / f"{name}.glb"
     write_glb(output, rig_mesh(mesh, skeleton))
-    report = rigcheck(output, tmp_path / "report")
+    report = assert_rigcheck_passes(output, tmp_path / "report")
     assert report.count("PASS") == 3, report
 
 
@@ -49,7 +41,7 @@ def test_textured_original_keeps_its_textures(tmp_path: Path, original: str) -> 
     skeleton, _ = read_rignet(RIGGED / f"{name}_rig.txt")
     output = tmp_path / f"{name}.glb"
     write_glb(output, rig_mesh(mesh, skeleton))
-    rigcheck(output, tmp_path / "report")
+    assert_rigcheck_passes(output, tmp_path / "report")
     before, after = pygltflib.GLTF2().load(str(source)), pygltflib.GLTF2().load(str(output))
     assert textured_materials(after) == textured_materials(before)
     assert len(after.images) == len(before.images)

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from conftest import RIGCHECK
+from conftest import assert_rigcheck_passes, requires_rigcheck
 from rigcli.data.synth.generate import FAMILIES
 
 
-@pytest.mark.skipif(not RIGCHECK.is_file(), reason="rigcheck is not present")
+@requires_rigcheck
 def test_one_glb_per_family_passes_rigcheck(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "rigcli.data.synth", "--n", "8", "--out", str(tmp_path)],
                             capture_output=True, text=True, timeout=300)
@@ -20,6 +20,4 @@ def test_one_glb_per_family_passes_rigcheck(tmp_path: Path) -> None:
     written = sorted(tmp_path.glob("*.glb"))
     assert sorted(p.name.rsplit("_", 1)[0] for p in written) == sorted(FAMILIES)
     for path in written:
-        check = subprocess.run(["bash", str(RIGCHECK), str(path), str(tmp_path / "report")],
-                               capture_output=True, text=True, timeout=600)
-        assert check.returncode == 0, check.stdout + check.stderr
+        assert_rigcheck_passes(path, tmp_path / "report")
