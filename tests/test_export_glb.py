@@ -1,4 +1,3 @@
-
 import numpy as np
 import pygltflib
 import pytest
