@@ -20,14 +20,15 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from rigcli.errors import RigcliError
+from rigcli.errors import SkeletonError
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import prepare_points
-from rigcli.skeleton.frames import to_paper_frame
-from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
+from rigcli.rig import Skeleton
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.generate import load_model, tokens_to_skeleton, weights_path
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -46,17 +47,21 @@ def main() -> None:
         name = rig_path.name[: -len("_rig.txt")]
         mesh = load_mesh(args.data / f"{name}.obj")
         truth, _ = read_rignet(rig_path)
+        # The greedy path of `generate_skeleton`, stage by stage, so each stage can be timed.
         start = time.perf_counter()
-        points, _ = prepare_points(mesh.vertices, mesh.faces, count=model.config.points)
+        points, cube = prepare_points(mesh.vertices, mesh.faces, count=model.config.points)
+        cloud = to_paper_frame(points)
+        inputs = torch.tensor(cloud, dtype=torch.float32)
         prepared = time.perf_counter()
-        model.encoder(torch.tensor(to_paper_frame(points), dtype=torch.float32)[None])
+        model.encoder(inputs[None])
         encoded = time.perf_counter()
-        tokens = model.generate(torch.tensor(to_paper_frame(points), dtype=torch.float32))
+        tokens = model.generate(inputs)
         decoded = time.perf_counter()
         try:
-            skeleton = generate_skeleton(mesh, model, ordering)
+            skeleton = tokens_to_skeleton(tokens, ordering, cloud)
+            skeleton = Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)
             scores = skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))
-        except RigcliError:
+        except SkeletonError:
             scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
             skeleton = None
         rows[name] = {

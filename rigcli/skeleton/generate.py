@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from rigcli.errors import RigcliError, SkeletonError
@@ -52,11 +53,19 @@ def generate_skeleton(
         generator = torch.Generator().manual_seed(seed + attempt)
         tokens = model.generate(inputs, temperature=0.0 if attempt == 0 else 0.7, top_p=0.95, generator=generator)
         try:
-            joints, bones = decode(tokens)
-            skeleton = postprocess(joints, bones, root=0 if ordering == "hier" else None,
-                                   centroid=cloud[:, :3].mean(axis=0))
+            skeleton = tokens_to_skeleton(tokens, ordering, cloud)
         except SkeletonError:
             continue
         joints = cube.invert(from_paper_frame(skeleton.joints))
         return Skeleton(joints, skeleton.parents, skeleton.names)
     raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")
+
+
+def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray) -> Skeleton:
+    """The skeleton in the paper's frame from generated tokens for the point cloud `cloud` (N,6).
+
+    The root is the first bone's parent for the hierarchical ordering, else the joint nearest the
+    cloud's centroid. Raises `SkeletonError` when the tokens make no skeleton.
+    """
+    joints, bones = decode(tokens)
+    return postprocess(joints, bones, root=0 if ordering == "hier" else None, centroid=cloud[:, :3].mean(axis=0))

@@ -19,9 +19,9 @@ from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
 from rigcli.errors import SkeletonError
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import to_paper_frame
+from rigcli.skeleton.generate import tokens_to_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.postprocess import postprocess
-from rigcli.skeleton.tokens import PAD, decode, encode, with_markers
+from rigcli.skeleton.tokens import PAD, encode, with_markers
 from rigcli.training import TrainConfig, train
 
 
@@ -96,9 +96,7 @@ def validation(samples: list[Example], ordering: str, point_count: int, generate
             cloud, truth = paper_frame(sample)
             tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device))
             try:
-                joints, bones = decode(tokens)
-                predicted = postprocess(joints, bones, root=0 if ordering == "hier" else None,
-                                        centroid=cloud[:, :3].mean(axis=0))
+                predicted = tokens_to_skeleton(tokens, ordering, cloud)
             except SkeletonError:
                 failed += 1
                 continue
