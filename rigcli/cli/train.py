@@ -46,17 +46,25 @@ def command() -> None:
               help="Surface points the encoder reads (in training and at inference).")
 @click.option("--exclude-prefix", multiple=True,
               help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
+@click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="Start from this checkpoint's weights and sizes (fresh optimizer and schedule).")
 @click.option("--seed", default=0, show_default=True)
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             **train_options) -> None:
+             init: Path | None, **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
-    model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
-                                       encoder_layers=encoder_layers, decoder_layers=decoder_layers)
+    if init is not None:
+        sizes = dict(torch.load(init, map_location="cpu", weights_only=False)["model_config"])
+        sizes.pop("kind"), sizes.pop("ordering")
+        model_config = SkeletonModelConfig(**sizes)
+    else:
+        model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
+                                           encoder_layers=encoder_layers, decoder_layers=decoder_layers)
     out = out or Path("runs") / f"skeleton_{ordering}"
-    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix)
+    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
+                   exclude=exclude_prefix, init=init)
 
 
 @command.command()

@@ -119,9 +119,11 @@ def train_skeleton(
     validation_percent: int = 3,
     generated: int = 32,
     exclude: tuple[str, ...] = (),
+    init: Path | None = None,
 ) -> Path:
     """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
-    returns the last checkpoint."""
+    returns the last checkpoint. `init` starts from another checkpoint's weights (of the same
+    config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer."""
     samples = [
         Example(s.points, s.rig.skeleton, s.uuid) for s in iter_samples(data)
         if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
@@ -132,6 +134,8 @@ def train_skeleton(
         raise SkeletonError(f"no usable training samples under {data}")
     torch.manual_seed(config.seed)
     model = SkeletonTransformer(model_config)
+    if init is not None:
+        model.load_state_dict(torch.load(init, map_location="cpu", weights_only=False)["model"])
     return train(
         model,
         {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
