@@ -2,38 +2,67 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING
+
 from rigcli.errors import RigcliError
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skinning.geodesic import geodesic_prior
+
+if TYPE_CHECKING:
+    from rigcli.skeleton.model import SkeletonTransformer
 
 
 class SkeletonModelMissing(RigcliError):
     """No trained skeleton generator is installed, so a skeleton must be given."""
 
 
+@dataclass
+class Rigger:
+    """The pipeline with its trained models, each loaded on first use and then kept, so a batch
+    worker that rigs many files loads them once."""
+
+    ordering: str = "spatial"
+    seed: int = 0
+
+    def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
+        """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
+        if skeleton is None:
+            skeleton = self.skeleton(mesh)
+        else:
+            check_overlap(mesh, skeleton)
+        weights = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        return Rig(mesh, skeleton, weights)
+
+    def skeleton(self, mesh: Mesh) -> Skeleton:
+        """The shipped transformer's skeleton for `mesh`, in the mesh's frame."""
+        from rigcli.skeleton.generate import generate_skeleton
+
+        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed)
+
+    @cached_property
+    def skeleton_model(self) -> SkeletonTransformer:
+        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
+        from rigcli.skeleton.generate import load_model, weights_path
+
+        path = weights_path(self.ordering)
+        if not path.is_file():
+            raise SkeletonModelMissing(
+                f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
+                "pass a skeleton with --skeleton RIG.txt"
+            )
+        return load_model(path)[0]
+
+
 def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0) -> Rig:
-    """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the trained model generates."""
-    if skeleton is None:
-        skeleton = make_skeleton(mesh, ordering, seed)
-    else:
-        check_overlap(mesh, skeleton)
-    weights = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
-    return Rig(mesh, skeleton, weights)
+    """Rig one mesh (see `Rigger.rig`)."""
+    return Rigger(ordering, seed).rig(mesh, skeleton)
 
 
 def make_skeleton(mesh: Mesh, ordering: str = "spatial", seed: int = 0) -> Skeleton:
-    """The shipped transformer's skeleton for `mesh`, in the mesh's frame."""
-    # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
-    from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
-
-    path = weights_path(ordering)
-    if not path.is_file():
-        raise SkeletonModelMissing(
-            f"no skeleton model is installed for the {ordering} ordering ({path} is missing); "
-            "pass a skeleton with --skeleton RIG.txt"
-        )
-    model, _ = load_model(path)
-    return generate_skeleton(mesh, model, ordering, seed)
+    """One mesh's generated skeleton (see `Rigger.skeleton`)."""
+    return Rigger(ordering, seed).skeleton(mesh)
 
 
 def check_overlap(mesh: Mesh, skeleton: Skeleton) -> None:
