@@ -15,6 +15,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from rigcli.layers import Block, fourier_features
 from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
 
 
@@ -38,59 +39,6 @@ class SkeletonModelConfig:
         return asdict(self)
 
 
-class Attention(nn.Module):
-    """Multi-head attention; `cache` holds this layer's past keys and values during generation."""
-
-    def __init__(self, width: int, heads: int) -> None:
-        super().__init__()
-        self.heads = heads
-        self.query = nn.Linear(width, width)
-        self.key_value = nn.Linear(width, 2 * width)
-        self.out = nn.Linear(width, width)
-
-    def forward(
-        self,
-        x: torch.Tensor,
-        context: torch.Tensor | None = None,
-        causal: bool = False,
-        cache: dict | None = None,
-    ) -> torch.Tensor:
-        batch, length, width = x.shape
-        query = self.split_heads(self.query(x))
-        key, value = (self.split_heads(t) for t in self.key_value(x if context is None else context).chunk(2, dim=-1))
-        if cache is not None:
-            if "key" in cache:
-                key = torch.cat([cache["key"], key], dim=2)
-                value = torch.cat([cache["value"], value], dim=2)
-            cache["key"], cache["value"] = key, value
-        # With a cache, a single new query may see every cached key, so causality is implied.
-        is_causal = causal and query.shape[2] > 1
-        mixed = F.scaled_dot_product_attention(query, key, value, is_causal=is_causal)
-        return self.out(mixed.transpose(1, 2).reshape(batch, length, width))
-
-    def split_heads(self, t: torch.Tensor) -> torch.Tensor:
-        """`(B,L,W)` -> `(B,heads,L,W/heads)`."""
-        return t.view(t.shape[0], t.shape[1], self.heads, -1).transpose(1, 2)
-
-
-class Block(nn.Module):
-    """Pre-LayerNorm transformer block: attention then a 4x GELU MLP, each with a residual."""
-
-    def __init__(self, width: int, heads: int, cross: bool = False) -> None:
-        super().__init__()
-        self.norm_attention = nn.LayerNorm(width)
-        self.norm_context = nn.LayerNorm(width) if cross else None
-        self.attention = Attention(width, heads)
-        self.norm_mlp = nn.LayerNorm(width)
-        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
-
-    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False,
-                cache: dict | None = None) -> torch.Tensor:
-        context = self.norm_context(context) if self.norm_context is not None else None
-        x = x + self.attention(self.norm_attention(x), context, causal, cache)
-        return x + self.mlp(self.norm_mlp(x))
-
-
 class ShapeEncoder(nn.Module):
     """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens."""
 
@@ -106,8 +54,7 @@ class ShapeEncoder(nn.Module):
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         xyz, normals = points[..., :3], points[..., 3:6]
-        angles = (xyz[..., None] * self.frequencies).flatten(-2)
-        features = self.embed(torch.cat([xyz, normals, angles.sin(), angles.cos()], dim=-1))
+        features = self.embed(torch.cat([xyz, normals, fourier_features(xyz, self.frequencies)], dim=-1))
         latents = self.read(self.queries.expand(len(points), -1, -1), context=features)
         for block in self.refine:
             latents = block(latents)
