@@ -13,8 +13,11 @@ import numpy as np
 import pygltflib
 import pytest
 import trimesh
+from PIL import Image
 
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
+from rigcli.io.gltf_rig import read_gltf_rig
+from rigcli.io.rignet import read_rignet
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN = EXAMPLES / "mannequin.obj"
@@ -155,3 +158,81 @@ def test_rigged_input_with_own_skeleton_roundtrips(tmp_path: Path) -> None:
     assert rig(obj, "--skeleton", skeleton, "-o", output).returncode == 0
     assert output.read_text().count("\nskin ") == len(trimesh.load(obj, process=False).vertices)
     assert hashlib.sha256(obj.read_bytes()).hexdigest() == before
+
+
+ALL_FORMATS = ("m.glb", "m.gltf", "m.fbx", "m_rig.txt")
+
+
+@pytest.fixture(scope="module")
+def every_output(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess]:
+    """One run writing every format, a preview, Mixamo names, the demo clip and two influences a vertex."""
+    folder = tmp_path_factory.mktemp("every_output")
+    outputs = [arg for name in ALL_FORMATS for arg in ("-o", folder / name)]
+    result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, *outputs, "--preview", folder / "m.png",
+                 "--demo-animation", "--names", "mixamo", "--max-influences", "2")
+    return folder, result
+
+
+def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.CompletedProcess]) -> None:
+    folder, result = every_output
+    assert result.returncode == 0, result.stderr
+    assert "warning" not in result.stderr
+    assert sorted(p.name for p in folder.iterdir()) == sorted((*ALL_FORMATS, "m.png"))
+
+    for name in ("m.glb", "m.gltf"):
+        gltf = pygltflib.GLTF2().load(str(folder / name))
+        assert len(gltf.animations) == 1 and gltf.animations[0].channels
+        assert {"mixamorig:Hips", "mixamorig:LeftHand", "mixamorig:RightToeBase"} <= {n.name for n in gltf.nodes}
+    # Every file holds the same rig: one skeleton, one set of weights cut to two a vertex.
+    glb = read_gltf_rig(folder / "m.glb")
+    skeleton, weights = read_rignet(folder / "m_rig.txt", len(glb.mesh.vertices))
+    assert skeleton.names == glb.skeleton.names
+    np.testing.assert_allclose(skeleton.joints, glb.skeleton.joints, atol=1e-5)
+    assert (weights.getnnz(axis=1) <= 2).all() and (glb.weights.getnnz(axis=1) <= 2).all()
+    np.testing.assert_allclose(weights.toarray(), glb.dense_weights(), atol=1e-5)
+    fbx = (folder / "m.fbx").read_bytes()
+    assert fbx.startswith(b"Kaydara FBX Binary") and b"mixamorig:LeftForeArm" in fbx
+    with Image.open(folder / "m.png") as preview:
+        assert preview.format == "PNG" and preview.size == (1024, 512)
+
+
+@requires_rigcheck
+@pytest.mark.parametrize("name", ["m.glb", "m.gltf", "m.fbx"])
+def test_every_output_passes_rigcheck(every_output: tuple[Path, subprocess.CompletedProcess], name: str) -> None:
+    folder, result = every_output
+    assert result.returncode == 0, result.stderr
+    assert_rigcheck_passes(folder / name, folder / "report")
+
+
+@pytest.mark.parametrize(
+    "options, word",
+    [
+        (["-o", "m.glb", "-o", "m.obj"], ".fbx"),
+        (["-o", "m.glb", "-o", "absent/m.fbx"], "exist"),
+        (["-o", "m.glb", "--preview", "m.txt"], "extension"),
+        (["-o", "m.glb", "--skeleton-only", "m.txt"], "_rig.txt"),
+    ],
+)
+def test_one_bad_output_stops_the_run_before_any_file(tmp_path: Path, options: list[str], word: str) -> None:
+    assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, *options, cwd=tmp_path), word)
+    assert not any(tmp_path.iterdir())
+
+
+def test_demo_animation_without_gltf_output_warns(tmp_path: Path) -> None:
+    output = tmp_path / "m_rig.txt"
+    result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output, "--demo-animation")
+    assert result.returncode == 0, result.stderr
+    (warning,) = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert "--demo-animation" in warning and ".glb" in warning
+    assert output.is_file()
+
+
+@requires_shared
+def test_mixamo_names_on_a_fish_warn_and_keep_its_names(tmp_path: Path) -> None:
+    output = tmp_path / "fish.glb"
+    skeleton = RIGGED / "quaternius_Fish1_rig.txt"
+    result = rig(RIGGED / "quaternius_Fish1.obj", "--skeleton", skeleton, "-o", output, "--names", "mixamo")
+    assert result.returncode == 0, result.stderr
+    (warning,) = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert "not a humanoid" in warning
+    assert read_gltf_rig(output).skeleton.names == read_rignet(skeleton)[0].names

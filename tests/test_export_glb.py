@@ -1,16 +1,23 @@
+from pathlib import Path
+
 import numpy as np
 import pygltflib
 import pytest
 import trimesh
 from PIL import Image
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
+from rigcli.export.animation import demo_clip
 from rigcli.export.glb import influences, write_glb
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.rig import Mesh, Rig, Skeleton, top_k_weights
+from rigcli.skinning.lbs import linear_blend_skinning, pose_transforms
+
+MANNEQUIN_RIG = Path(__file__).resolve().parents[1] / "examples" / "mannequin_rig.txt"
 
 DTYPES = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
@@ -237,15 +244,126 @@ def test_textured_original_keeps_its_texture(tmp_path):
 @requires_shared
 @requires_rigcheck
 @pytest.mark.parametrize(
-    "name, file, max_influences",
+    "name, file, max_influences, demo_animation",
     [
-        ("quaternius_Avocado", "avocado.glb", 8),  # 10 influences in the source: truncated, two sets
-        ("khronos_RiggedSimple", "simple.gltf", 4),
-        ("cesium", "cesium.glb", 4),  # textured
+        ("quaternius_Avocado", "avocado.glb", 8, False),  # 10 influences in the source: truncated, two sets
+        ("khronos_RiggedSimple", "simple.gltf", 4, False),
+        ("cesium", "cesium.glb", 4, False),  # textured
+        ("cesium", "cesium_demo.glb", 4, True),
+        ("quaternius_Spider", "spider_demo.gltf", 4, True),
     ],
 )
-def test_rigcheck_accepts(tmp_path, name, file, max_influences):
+def test_rigcheck_accepts(tmp_path, name, file, max_influences, demo_animation):
     rig = cesium_man() if name == "cesium" else obj_rig(name)
     path = tmp_path / file
-    write_glb(path, rig, max_influences)
-    assert_rigcheck_passes(path, tmp_path)
+    write_glb(path, rig, max_influences, demo_animation)
+    report = assert_rigcheck_passes(path, tmp_path)
+    assert "errors=0 warnings=0" in report
+
+
+def signed_angles(quaternions: np.ndarray) -> np.ndarray:
+    """`(K,J)` each joint's rotation angle over the keyframes, signed along its largest rotation's axis."""
+    vectors = Rotation.from_quat(quaternions.reshape(-1, 4)).as_rotvec().reshape(quaternions.shape[:2] + (3,))
+    largest = np.take_along_axis(vectors, np.linalg.norm(vectors, axis=2).argmax(axis=0)[None, :, None], axis=0)[0]
+    axes = largest / np.linalg.norm(largest, axis=1, keepdims=True).clip(min=1e-12)
+    return np.einsum("kja,ja->kj", vectors, axes)
+
+
+def test_demo_clip_bends_every_joint_in_a_wave_down_each_chain():
+    skeleton = read_rignet(MANNEQUIN_RIG)[0]
+    times, quaternions = demo_clip(skeleton.joints, skeleton.parents)
+    assert 1.0 <= times[-1] - times[0] <= 5.0 and np.all(np.diff(times) > 0)
+    assert quaternions.shape == (len(times), len(skeleton), 4)
+    np.testing.assert_allclose(np.linalg.norm(quaternions, axis=2), 1.0, atol=1e-12)
+    np.testing.assert_allclose(quaternions[0], quaternions[-1], atol=1e-12)  # loops without a seam
+    root = skeleton.root
+    np.testing.assert_allclose(np.abs(quaternions[:, root, 3]), 1.0)
+
+    angles = signed_angles(quaternions)
+    moving = np.flatnonzero(skeleton.parents >= 0)
+    swing = np.degrees(np.abs(angles[:, moving]).max(axis=0))
+    assert np.all((swing > 15) & (swing <= 30)), swing  # visible, yet modest
+    vectors = Rotation.from_quat(quaternions[:, moving].reshape(-1, 4)).as_rotvec().reshape(len(times), -1, 3)
+    bones = skeleton.joints[moving] - skeleton.joints[skeleton.parents[moving]]
+    along = np.abs(np.einsum("kja,ja->kj", vectors, bones / np.linalg.norm(bones, axis=1, keepdims=True)))
+    assert along.max() < 1e-12  # a bend, never a twist about the bone
+
+    # Each joint swings as its parent did a fixed few keyframes before (either way about its own
+    # axis): the wave travels down the chains.
+    cycle = angles[:-1]
+
+    def follows(joint: int, shift: int) -> bool:
+        earlier = np.roll(cycle[:, skeleton.parents[joint]], shift)
+        return np.allclose(earlier, cycle[:, joint]) or np.allclose(earlier, -cycle[:, joint])
+
+    lags = {next(s for s in range(1, len(cycle)) if follows(j, s)) for j in moving if skeleton.parents[j] != root}
+    assert len(lags) == 1 and 0 < lags.pop() < len(cycle) / 2
+
+
+def node_world_matrices(gltf: pygltflib.GLTF2, rotations: dict[int, np.ndarray]) -> np.ndarray:
+    """Every node's world matrix `(N,4,4)` with `rotations` (node -> quaternion) in place of its own."""
+    world = np.tile(np.eye(4), (len(gltf.nodes), 1, 1))
+    stack = [(node, np.eye(4)) for node in gltf.scenes[gltf.scene].nodes]
+    while stack:
+        index, parent = stack.pop()
+        node = gltf.nodes[index]
+        local = np.eye(4)
+        local[:3, 3] = node.translation or [0.0, 0.0, 0.0]
+        if index in rotations:
+            local[:3, :3] = Rotation.from_quat(rotations[index]).as_matrix()
+        world[index] = parent @ local
+        stack += [(child, world[index]) for child in node.children]
+    return world
+
+
+def test_demo_animation_in_the_file_moves_the_mesh_as_the_clip_says(tmp_path):
+    rig = chain_rig(6)
+    path = tmp_path / "chain.gltf"
+    write_glb(path, rig, 4, demo_animation=True)
+    gltf = pygltflib.GLTF2.load(path)
+    (animation,) = gltf.animations
+    skin = gltf.skins[0]
+    moving = [skin.joints[j] for j in np.flatnonzero(rig.skeleton.parents >= 0)]
+    assert sorted(c.target.node for c in animation.channels) == sorted(moving)
+    assert {c.target.path for c in animation.channels} == {"rotation"}
+
+    # As a viewer plays it: the samplers' rotations on the joint nodes, skinned with the file's own data.
+    primitive = gltf.meshes[0].primitives[0]  # the tube
+    positions = read_accessor(gltf, primitive.attributes.POSITION).astype(np.float64)
+    joints = read_accessor(gltf, primitive.attributes.JOINTS_0)
+    weights = read_accessor(gltf, primitive.attributes.WEIGHTS_0).astype(np.float64)
+    inverse_binds = read_accessor(gltf, skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
+    keyframes = read_accessor(gltf, animation.samplers[0].input)[:, 0]
+    np.testing.assert_allclose(keyframes, demo_clip(rig.skeleton.joints, rig.skeleton.parents)[0], atol=1e-6)
+    diagonal = np.linalg.norm(np.ptp(rig.mesh.vertices, axis=0))
+    moved = []
+    for k in range(len(keyframes)):
+        rotations = {
+            c.target.node: read_accessor(gltf, animation.samplers[c.sampler].output)[k] for c in animation.channels
+        }
+        skinning = node_world_matrices(gltf, rotations)[skin.joints] @ inverse_binds
+        blended = np.einsum("vi,viab->vab", weights, skinning[joints])
+        posed = np.einsum("vab,vb->va", blended[:, :3, :3], positions) + blended[:, :3, 3]
+        moved.append(np.linalg.norm(posed - positions, axis=1) / diagonal)
+
+        # The same pose through rigcli's own skinning of the clip's rotations: the right nodes turned.
+        clip = Rotation.from_quat(demo_clip(rig.skeleton.joints, rig.skeleton.parents)[1][k]).as_matrix()
+        span = rig.mesh.part_slices()[0]
+        stored = read_weights(joints, weights, len(rig.skeleton))
+        expected = linear_blend_skinning(rig.mesh.vertices[span], stored, pose_transforms(rig.skeleton, clip))
+        np.testing.assert_allclose(posed, expected, atol=1e-5 * diagonal)
+    moved = np.array(moved)
+    assert moved.max() > 0.1 and np.median(moved.max(axis=0)) > 0.02  # the whole tube bends, visibly
+    # Every joint's own vertices move at some keyframe but the root's (it stays, so its vertices do too).
+    dominant = weights.argmax(axis=1)
+    owner = joints[np.arange(len(joints)), dominant]
+    for joint in np.unique(owner):
+        if joint != rig.skeleton.root and rig.skeleton.parents[joint] != rig.skeleton.root:
+            assert moved[:, owner == joint].max() > 0.01, joint
+
+
+def read_weights(joints: np.ndarray, weights: np.ndarray, joint_count: int) -> np.ndarray:
+    """`(V,J)` dense weights from JOINTS_0/WEIGHTS_0."""
+    dense = np.zeros((len(joints), joint_count))
+    np.add.at(dense, (np.repeat(np.arange(len(joints)), joints.shape[1]), joints.ravel()), weights.ravel())
+    return dense

@@ -1,4 +1,4 @@
-"""`rig INPUT -o OUT.glb`: rig one model."""
+"""`rig INPUT -o OUT.glb [-o OUT.fbx ...]`: rig one model, write it in every format asked for."""
 
 from __future__ import annotations
 
@@ -10,22 +10,25 @@ import click
 
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.errors import RigcliError
-from rigcli.export.glb import write_glb
+from rigcli.export.formats import ANIMATED, SUFFIXES, check_output, write_rig
+from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.pipeline import SkeletonModelMissing, make_skeleton, rig_mesh
+from rigcli.rig import Rig, Skeleton
+from rigcli.skeleton.names import mixamo_names
 from rigcli.skeleton.tokens import ORDERINGS
 
 log = logging.getLogger("rigcli")
 
-OUTPUT_SUFFIXES = (".glb", ".gltf", "_rig.txt")
+NAMINGS = ("generic", "mixamo")
 
 
 @click.command(name="rig")
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
-@click.option("-o", "--output", "output", type=click.Path(path_type=Path),
-              help="Rigged file to write: .glb, .gltf or _rig.txt (RigNet text).")
+@click.option("-o", "--output", "outputs", multiple=True, type=click.Path(path_type=Path),
+              help=f"Rigged file to write: {', '.join(SUFFIXES)} (RigNet text); repeat for several.")
 @click.option("--skeleton", type=click.Path(path_type=Path),
               help="Use this skeleton (RigNet _rig.txt, in the mesh's frame) instead of generating one.")
 @click.option("--skeleton-only", type=click.Path(path_type=Path),
@@ -34,41 +37,65 @@ OUTPUT_SUFFIXES = (".glb", ".gltf", "_rig.txt")
               help="Skeleton model: spatial, or hier (root-first hierarchy).")
 @click.option("--seed", default=0, show_default=True, help="Seed for point sampling and resampling.")
 @click.option("--max-influences", default=4, show_default=True, type=click.IntRange(1, 8),
-              help="Joints per vertex in the written file (top-k, renormalized).")
-def command(input_path: Path, output: Path | None, skeleton: Path | None, skeleton_only: Path | None,
-            ordering: str, seed: int, max_influences: int) -> int:
+              help="Joints per vertex in the written files (top-k, renormalized).")
+@click.option("--demo-animation", is_flag=True,
+              help="Add a two-second looping clip that bends every joint (.glb and .gltf outputs).")
+@click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
+              help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
+@click.option("--preview", type=click.Path(path_type=Path),
+              help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
+def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
+            ordering: str, seed: int, max_influences: int, demo_animation: bool, naming: str,
+            preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
-    if output is None and skeleton_only is None:
-        raise click.UsageError("give an output with -o OUT (or --skeleton-only OUT_rig.txt)")
-    if output is not None and not output.name.endswith(OUTPUT_SUFFIXES):
-        raise RigcliError(f"output {output} must end in one of {', '.join(OUTPUT_SUFFIXES)}")
+    if not outputs and skeleton_only is None and preview is None:
+        raise click.UsageError("give an output with -o OUT (or --skeleton-only OUT_rig.txt, --preview OUT.png)")
     if skeleton_only is not None and not skeleton_only.name.endswith("_rig.txt"):
         raise RigcliError(f"--skeleton-only {skeleton_only} must end in _rig.txt")
-    for path in (output, skeleton_only):
+    if preview is not None:
+        image_format(preview)
+    # Every output is checked before the work starts, so a mistake costs no time and leaves no file.
+    for path in outputs:
+        check_output(path)
+    for path in (skeleton_only, preview):
         if path is not None:
             check_writable(path)
+    if demo_animation and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
+        log.warning("--demo-animation: only .glb and .gltf outputs carry the clip")
     start = time.perf_counter()
     mesh = load_mesh(input_path)
     given = read_rignet(skeleton)[0] if skeleton is not None else None
     try:
         if skeleton_only is not None:
-            write_rignet(skeleton_only, given or make_skeleton(mesh, ordering, seed))
+            write_rignet(skeleton_only, named(given or make_skeleton(mesh, ordering, seed), naming))
             log.info("wrote %s", skeleton_only)
-        if output is None:
+        if not outputs and preview is None:
             return 0
         rig = rig_mesh(mesh, given, ordering, seed)
     except SkeletonModelMissing as error:
         click.echo(f"rig: {error}", err=True)
         return EXIT_UNAVAILABLE
-    if output.name.endswith("_rig.txt"):
-        write_rignet(output, rig.skeleton, rig.weights)
-    else:
-        write_glb(output, rig, max_influences=max_influences)
+    rig = Rig(rig.mesh, named(rig.skeleton, naming), rig.weights)
+    for path in outputs:
+        write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation)
+    if preview is not None:
+        render_preview(rig, preview)
     log.info(
         "wrote %s: %d joints, %d vertices in %.1f s",
-        output, len(rig.skeleton), len(mesh.vertices), time.perf_counter() - start,
+        ", ".join(map(str, outputs + ((preview,) if preview else ()))),
+        len(rig.skeleton), len(mesh.vertices), time.perf_counter() - start,
     )
     return 0
+
+
+def named(skeleton: Skeleton, naming: str) -> Skeleton:
+    """`skeleton` with its joints named as `naming` asks: Mixamo's names need a humanoid, and
+    anything else keeps its names with a warning."""
+    names = mixamo_names(skeleton) if naming == "mixamo" else skeleton.names
+    if names is None:
+        log.warning("--names mixamo: the skeleton is not a humanoid (Y up, facing +Z); its joint names are kept")
+        return skeleton
+    return Skeleton(skeleton.joints, skeleton.parents, names)
 
 
 def main() -> None:

@@ -1,4 +1,5 @@
-"""Rigged glTF 2.0: the mesh's parts with their materials, one node per joint, and one skin."""
+"""Rigged glTF 2.0: the mesh's parts with their materials, one node per joint, one skin, and
+optionally a looping demo clip (`rigcli.export.animation`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import trimesh
 from PIL import Image
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
+from rigcli.export.animation import demo_clip
 from rigcli.io.atomic import atomic_output
 from rigcli.rig import Rig, Skeleton, top_k_weights
 
@@ -26,12 +28,13 @@ COMPONENT_TYPES = {
 ACCESSOR_TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 
 
-def write_glb(path: str | os.PathLike, rig: Rig, max_influences: int = 4) -> None:
+def write_glb(path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> None:
     """Write `rig` atomically as binary glTF, or as glTF JSON with embedded data when `path` ends in .gltf.
 
-    Each vertex keeps its `max_influences` strongest joints (four per JOINTS_n/WEIGHTS_n set).
+    Each vertex keeps its `max_influences` strongest joints (four per JOINTS_n/WEIGHTS_n set);
+    `demo_animation` adds the demo clip, which viewers play on a loop.
     """
-    gltf, data = to_gltf(rig, max_influences)
+    gltf, data = to_gltf(rig, max_influences, demo_animation)
     with atomic_output(path) as temporary:
         if Path(path).suffix.lower() == ".gltf":
             gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode()
@@ -41,7 +44,9 @@ def write_glb(path: str | os.PathLike, rig: Rig, max_influences: int = 4) -> Non
             temporary.write_bytes(b"".join(gltf.save_to_bytes()))
 
 
-def to_gltf(rig: Rig, max_influences: int = 4) -> tuple[pygltflib.GLTF2, bytearray]:
+def to_gltf(
+    rig: Rig, max_influences: int = 4, demo_animation: bool = False
+) -> tuple[pygltflib.GLTF2, bytearray]:
     """The glTF document and the bytes of its one buffer (which it does not yet point to)."""
     skeleton = rig.skeleton
     joints, weights = influences(rig.dense_weights(), max_influences)
@@ -70,6 +75,11 @@ def to_gltf(rig: Rig, max_influences: int = 4) -> tuple[pygltflib.GLTF2, bytearr
     # The mesh node sits at the top with no transform: glTF skinning ignores a skinned node's transform.
     gltf.scenes.append(pygltflib.Scene(nodes=[skeleton.root, len(skeleton)]))
     gltf.scene = 0
+    if demo_animation:
+        # Joint nodes carry no rest rotation, so the clip's rest-frame rotations are their local ones.
+        times, rotations = demo_clip(skeleton.joints, skeleton.parents)
+        moving = np.flatnonzero(skeleton.parents >= 0)
+        gltf.animations.append(builder.rotations("demo", times, {int(j): rotations[:, j] for j in moving}))
     gltf.buffers[0].byteLength = len(builder.data)
     return gltf, builder.data
 
@@ -167,10 +177,23 @@ class Builder:
             type=ACCESSOR_TYPES[1 if array.ndim == 1 else array.shape[1]],
             normalized=normalized,
         )
-        if bounds:
-            accessor.min, accessor.max = array.min(axis=0).tolist(), array.max(axis=0).tolist()
+        if bounds:  # glTF wants lists, scalars included
+            accessor.min = np.atleast_1d(array.min(axis=0)).tolist()
+            accessor.max = np.atleast_1d(array.max(axis=0)).tolist()
         self.gltf.accessors.append(accessor)
         return len(self.gltf.accessors) - 1
+
+    def rotations(self, name: str, times: np.ndarray, rotations: dict[int, np.ndarray]) -> pygltflib.Animation:
+        """An animation turning each node of `rotations` through its (K,4) quaternions at `times` (K,)."""
+        # Animation inputs must state their bounds; one serves every sampler.
+        keyframes = self.accessor(times.astype(np.float32), bounds=True)
+        samplers = [
+            pygltflib.AnimationSampler(input=keyframes, output=self.accessor(quaternions.astype(np.float32)))
+            for quaternions in rotations.values()
+        ]
+        targets = [pygltflib.AnimationChannelTarget(node=node, path="rotation") for node in rotations]
+        channels = [pygltflib.AnimationChannel(sampler=i, target=target) for i, target in enumerate(targets)]
+        return pygltflib.Animation(name=name, samplers=samplers, channels=channels)
 
     def primitive(
         self, part: trimesh.Trimesh, positions: np.ndarray, joints: np.ndarray, weights: np.ndarray

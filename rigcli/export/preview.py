@@ -78,12 +78,18 @@ def render_preview(rig: Rig, path: str | os.PathLike, size: int = 512) -> None:
 
 def write_image(image: Image.Image, path: str | os.PathLike) -> None:
     """Save `image` atomically; the format comes from the extension, since the temporary name has none."""
-    suffix = Path(path).suffix.lower()
-    image_format = Image.registered_extensions().get(suffix)
-    if image_format is None:
-        raise RigcliError(f"output {path}: unknown image extension {suffix or '(none)'!r}; use .png or .jpg")
+    kind = image_format(path)
     with atomic_output(path) as temporary:
-        image.save(temporary, format=image_format, **({"quality": 88} if image_format == "JPEG" else {}))
+        image.save(temporary, format=kind, **({"quality": 88} if kind == "JPEG" else {}))
+
+
+def image_format(path: str | os.PathLike) -> str:
+    """The image format `path`'s extension names (PNG, JPEG, ...); `RigcliError` if it names none."""
+    suffix = Path(path).suffix.lower()
+    kind = Image.registered_extensions().get(suffix)
+    if kind is None:
+        raise RigcliError(f"output {path}: unknown image extension {suffix or '(none)'!r}; use .png or .jpg")
+    return kind
 
 
 def vertex_colours(weights: np.ndarray | scipy.sparse.spmatrix, joint_count: int) -> np.ndarray:
