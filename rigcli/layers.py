@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+
+def fourier_frequencies(count: int) -> torch.Tensor:
+    """Octaves pi * 2^k: the coarsest spans the unit cube, each next one resolves twice as finely."""
+    return math.pi * 2.0 ** torch.arange(count)
 
 
 def fourier_features(xyz: torch.Tensor, frequencies: torch.Tensor) -> torch.Tensor:
@@ -29,7 +36,9 @@ class Attention(nn.Module):
         context: torch.Tensor | None = None,
         causal: bool = False,
         cache: dict | None = None,
+        mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
+        """`mask` `(B,keys)`: False marks keys no query may attend to (unused joint slots)."""
         batch, length, width = x.shape
         query = self.split_heads(self.query(x))
         key, value = (self.split_heads(t) for t in self.key_value(x if context is None else context).chunk(2, dim=-1))
@@ -40,7 +49,8 @@ class Attention(nn.Module):
             cache["key"], cache["value"] = key, value
         # With a cache, a single new query may see every cached key, so causality is implied.
         is_causal = causal and query.shape[2] > 1
-        mixed = F.scaled_dot_product_attention(query, key, value, is_causal=is_causal)
+        mask = None if mask is None else mask[:, None, None, :]
+        mixed = F.scaled_dot_product_attention(query, key, value, attn_mask=mask, is_causal=is_causal)
         return self.out(mixed.transpose(1, 2).reshape(batch, length, width))
 
     def split_heads(self, t: torch.Tensor) -> torch.Tensor:
@@ -60,7 +70,49 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
 
     def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False,
-                cache: dict | None = None) -> torch.Tensor:
+                cache: dict | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         context = self.norm_context(context) if self.norm_context is not None else None
-        x = x + self.attention(self.norm_attention(x), context, causal, cache)
+        x = x + self.attention(self.norm_attention(x), context, causal, cache, mask)
         return x + self.mlp(self.norm_mlp(x))
+
+
+class AdaptiveBlock(nn.Module):
+    """A self-attention block whose LayerNorms are shifted, scaled and gated by a conditioning vector
+    (the diffusion time), as DiT's adaLN-Zero: zero-initialized, so each block starts as identity."""
+
+    def __init__(self, width: int, heads: int) -> None:
+        super().__init__()
+        self.norm_attention = nn.LayerNorm(width, elementwise_affine=False)
+        self.attention = Attention(width, heads)
+        self.norm_mlp = nn.LayerNorm(width, elementwise_affine=False)
+        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
+        self.modulation = nn.Linear(width, 6 * width)
+        nn.init.zeros_(self.modulation.weight)
+        nn.init.zeros_(self.modulation.bias)
+
+    def forward(self, x: torch.Tensor, condition: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """`x` `(B,L,W)`, `condition` `(B,W)`, `mask` `(B,L)` as in `Attention`."""
+        shift_a, scale_a, gate_a, shift_m, scale_m, gate_m = self.modulation(condition)[:, None].chunk(6, dim=-1)
+        x = x + gate_a * self.attention(self.norm_attention(x) * (1 + scale_a) + shift_a, mask=mask)
+        return x + gate_m * self.mlp(self.norm_mlp(x) * (1 + scale_m) + shift_m)
+
+
+class ShapeEncoder(nn.Module):
+    """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens."""
+
+    def __init__(self, width: int, heads: int, tokens: int, layers: int, frequencies: int) -> None:
+        super().__init__()
+        self.register_buffer("frequencies", fourier_frequencies(frequencies))
+        self.embed = nn.Linear(3 + 3 + 6 * frequencies, width)
+        self.queries = nn.Parameter(torch.randn(tokens, width) * 0.02)
+        self.read = Block(width, heads, cross=True)
+        self.refine = nn.ModuleList(Block(width, heads) for _ in range(layers))
+        self.norm = nn.LayerNorm(width)
+
+    def forward(self, points: torch.Tensor) -> torch.Tensor:
+        xyz, normals = points[..., :3], points[..., 3:6]
+        features = self.embed(torch.cat([xyz, normals, fourier_features(xyz, self.frequencies)], dim=-1))
+        latents = self.read(self.queries.expand(len(points), -1, -1), context=features)
+        for block in self.refine:
+            latents = block(latents)
+        return self.norm(latents)

@@ -6,16 +6,21 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from rigcli.errors import RigcliError
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skinning.geodesic import geodesic_prior
 
 if TYPE_CHECKING:
     from rigcli.skeleton.model import SkeletonTransformer
+    from rigcli.skinning.model import SkinningDenoiser
+
+SKINNINGS = ("diffusion", "prior")
 
 
-class SkeletonModelMissing(RigcliError):
-    """No trained skeleton generator is installed, so a skeleton must be given."""
+class ModelMissing(RigcliError):
+    """A trained model the pipeline needs is not installed."""
 
 
 @dataclass
@@ -25,6 +30,7 @@ class Rigger:
 
     ordering: str = "spatial"
     seed: int = 0
+    skinning: str = "diffusion"
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
@@ -32,8 +38,17 @@ class Rigger:
             skeleton = self.skeleton(mesh)
         else:
             check_overlap(mesh, skeleton)
-        weights = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
-        return Rig(mesh, skeleton, weights)
+        return Rig(mesh, skeleton, self.weights(mesh, skeleton))
+
+    def weights(self, mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
+        """`(V,J)` skinning weights: the geodesic prior, refined by the diffusion model unless
+        `skinning` is "prior"."""
+        prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        if self.skinning == "prior":
+            return prior
+        from rigcli.skinning.predict import diffusion_weights
+
+        return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
 
     def skeleton(self, mesh: Mesh) -> Skeleton:
         """The shipped transformer's skeleton for `mesh`, in the mesh's frame."""
@@ -48,21 +63,25 @@ class Rigger:
 
         path = weights_path(self.ordering)
         if not path.is_file():
-            raise SkeletonModelMissing(
+            raise ModelMissing(
                 f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
                 "pass a skeleton with --skeleton RIG.txt"
             )
         return load_model(path)[0]
 
+    @cached_property
+    def skinning_model(self) -> SkinningDenoiser:
+        from rigcli.skinning.predict import WEIGHTS, load_denoiser
 
-def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0) -> Rig:
+        if not WEIGHTS.is_file():
+            raise ModelMissing(f"no skinning model is installed ({WEIGHTS} is missing); use --skinning prior")
+        return load_denoiser(WEIGHTS)
+
+
+def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0,
+             skinning: str = "diffusion") -> Rig:
     """Rig one mesh (see `Rigger.rig`)."""
-    return Rigger(ordering, seed).rig(mesh, skeleton)
-
-
-def make_skeleton(mesh: Mesh, ordering: str = "spatial", seed: int = 0) -> Skeleton:
-    """One mesh's generated skeleton (see `Rigger.skeleton`)."""
-    return Rigger(ordering, seed).skeleton(mesh)
+    return Rigger(ordering, seed, skinning).rig(mesh, skeleton)
 
 
 def check_overlap(mesh: Mesh, skeleton: Skeleton) -> None:

@@ -60,6 +60,11 @@ def distributed_rank() -> tuple[int, int]:
     return dist.get_rank(), dist.get_world_size()
 
 
+def own_loss(model: torch.nn.Module, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """The objective of a model whose forward pass returns its own loss."""
+    return model(*inputs)
+
+
 def train(
     model: torch.nn.Module,
     model_config: dict,
@@ -68,8 +73,9 @@ def train(
     config: TrainConfig,
     out: Path,
     device: str = "cpu",
+    objective: Callable[[torch.nn.Module, tuple], torch.Tensor] = own_loss,
 ) -> Path:
-    """Train `model` (its loss is `model(*batch)`) and return the final checkpoint path.
+    """Train `model` to minimize `objective(model, batch)` and return the final checkpoint path.
 
     `batch(generator, size)` draws one training batch; `validate(model)` returns metrics. Resumes
     from `out/last.pt` when it exists. Checkpoints hold the model config, so a model can be
@@ -77,7 +83,7 @@ def train(
     """
     out.mkdir(parents=True, exist_ok=True)
     with log_file(out / "train.log"):
-        return train_steps(model, model_config, batch, validate, config, out, device)
+        return train_steps(model, model_config, batch, validate, config, out, device, objective)
 
 
 @contextlib.contextmanager
@@ -94,7 +100,7 @@ def log_file(path: Path) -> Iterator[None]:
         handler.close()
 
 
-def train_steps(model, model_config, batch, validate, config, out, device) -> Path:
+def train_steps(model, model_config, batch, validate, config, out, device, objective) -> Path:
     """The loop itself; see `train`."""
     rank, world = distributed_rank()
     model.to(device)
@@ -119,7 +125,7 @@ def train_steps(model, model_config, batch, validate, config, out, device) -> Pa
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(step, config)
         with autocast:
-            loss = wrapped(*inputs)
+            loss = objective(wrapped, inputs)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip)

@@ -15,6 +15,7 @@ from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.tokens import ORDERINGS
+from rigcli.skinning.model import SkinningModelConfig
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -65,6 +66,37 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
                    exclude=exclude_prefix, init=init)
+
+
+@command.command()
+@click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build).")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/skinning"), show_default=True,
+              help="Run folder: checkpoints, train.log and the cached priors.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ...")
+@click.option("--steps", default=TrainConfig.steps, show_default=True)
+@click.option("--batch-size", default=8, show_default=True)
+@click.option("--lr", "learning_rate", default=TrainConfig.learning_rate, show_default=True)
+@click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True)
+@click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True)
+@click.option("--validate-every", default=TrainConfig.validate_every, show_default=True)
+@click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast.")
+@click.option("--width", default=SkinningModelConfig.width, show_default=True)
+@click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
+@click.option("--points", default=SkinningModelConfig.points, show_default=True,
+              help="Context points carrying the noised weights (in training and at inference).")
+@click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
+@click.option("--exclude-prefix", multiple=True,
+              help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
+@click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")
+@click.option("--seed", default=0, show_default=True)
+def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, max_samples: int | None,
+         exclude_prefix: tuple[str, ...], workers: int, **train_options) -> None:
+    """Train the skinning denoiser on ground-truth skeletons and weights; resumes like `skeleton`."""
+    from rigcli.skinning.train import train_skinning
+
+    model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
+    train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
+                   max_samples=max_samples, workers=workers)
 
 
 @command.command()

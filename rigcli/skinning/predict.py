@@ -1,0 +1,98 @@
+"""Skinning weights for a mesh and its skeleton from the trained denoiser, on top of the geodesic prior."""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import scipy.spatial
+import torch
+import trimesh
+
+from rigcli.preprocess.sample import prepare_points
+from rigcli.rig import Mesh, Skeleton
+from rigcli.skinning.diffusion import DDPMSchedule
+from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+
+log = logging.getLogger("rigcli")
+
+WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "skinning.pt"
+
+QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex meshes
+
+# Influences under this share of a vertex's strongest are dropped: the model's small errors around
+# "no influence" would otherwise add up over dozens of joints (measured on the held-out training split).
+INFLUENCE_FLOOR = 0.1
+
+
+def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
+    """The denoiser from a checkpoint (its config inside; optimizer state ignored)."""
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    config = dict(state["model_config"])
+    config.pop("kind")
+    model = SkinningDenoiser(SkinningModelConfig(**config))
+    model.load_state_dict(state["model"])
+    return model.eval()
+
+
+@torch.no_grad()
+def sample_weights(
+    model: SkinningDenoiser,
+    schedule: DDPMSchedule,
+    points: torch.Tensor,
+    prior: torch.Tensor,
+    joints: torch.Tensor,
+    parents: torch.Tensor,
+    mask: torch.Tensor,
+    queries: torch.Tensor,
+    query_prior: torch.Tensor,
+    steps: int = 25,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """`(M,J)` weights at one shape's `queries` (batch of one): DDIM from noise on the context
+    `points`, then the clean function decoded at the queries a chunk at a time; non-negative, rows
+    summing to 1, without influences under `INFLUENCE_FLOOR` of the strongest (a row the model leaves
+    empty falls back to the prior)."""
+    x = torch.randn(prior.shape, generator=generator) * mask[:, None]
+    levels = schedule.timesteps(steps)
+    for level, next_level in zip(levels, [*levels[1:], None]):
+        tokens = model.encode(points, x, prior, joints, parents, mask, torch.tensor([level]))
+        if next_level is not None:
+            x = schedule.step(model.decode(tokens, points, prior, mask), level, next_level, x) * mask[:, None]
+    clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
+                       zip(queries.split(QUERY_CHUNK, dim=1), query_prior.split(QUERY_CHUNK, dim=1))])
+    weights = ((clean + 1) / 2).clamp(0, 1) * mask[0]
+    weights[weights < INFLUENCE_FLOOR * weights.max(dim=1, keepdim=True).values] = 0
+    empty = weights.sum(dim=1) < 1e-6
+    weights[empty] = query_prior[0][empty]
+    return weights / weights.sum(dim=1, keepdim=True)
+
+
+def diffusion_weights(
+    mesh: Mesh, skeleton: Skeleton, prior: np.ndarray, model: SkinningDenoiser, seed: int = 0
+) -> np.ndarray:
+    """`(V,J)` weights for the mesh's vertices given its skeleton and geodesic prior `(V,J)`.
+
+    A skeleton with more joints than the model has slots keeps the prior.
+    """
+    if len(skeleton) > model.config.max_joints:
+        log.warning("the skeleton has %d joints, more than the skinning model's %d: using the geodesic prior",
+                    len(skeleton), model.config.max_joints)
+        return prior
+    points, cube = prepare_points(mesh.vertices, mesh.faces, seed=seed)
+    points = points[np.random.default_rng(seed).choice(len(points), model.config.points, replace=False)]
+    vertices = cube.apply(mesh.vertices)
+    queries = np.hstack([vertices, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).vertex_normals])
+    nearest = scipy.spatial.cKDTree(vertices).query(points[:, :3])[1]
+    joints = cube.apply(skeleton.joints)
+    parents = joints[np.maximum(skeleton.parents, 0)]  # the root stands for its own parent
+    mask = torch.ones(1, len(skeleton), dtype=torch.bool)
+    weights = sample_weights(model, DDPMSchedule(), *map(batch_of_one, (points, prior[nearest], joints, parents)),
+                             mask, batch_of_one(queries), batch_of_one(prior), generator=torch.Generator().manual_seed(seed))
+    return weights.numpy()
+
+
+def batch_of_one(array: np.ndarray) -> torch.Tensor:
+    return torch.tensor(array, dtype=torch.float32)[None]

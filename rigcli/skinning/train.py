@@ -1,0 +1,191 @@
+"""Training the skinning denoiser on dataset shards: examples with their priors, noised batches, validation.
+
+Each shard sample becomes surface points carrying the artist's weights and the geodesic prior, both
+copied from each point's nearest vertex (as the paper). Conditioning uses the ground-truth skeleton.
+The schedule noises the weights here, on the data side; the denoiser only ever sees the result.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.spatial
+import torch
+
+from rigcli.data.dataset import iter_samples
+from rigcli.errors import InputError
+from rigcli.io.npz import Sample
+from rigcli.skinning.diffusion import DDPMSchedule
+from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.predict import sample_weights
+from rigcli.training import TrainConfig, train
+
+log = logging.getLogger("rigcli")
+
+STORED_POINTS = 4096  # per example: context and query points are drawn from these
+
+
+@dataclass(frozen=True)
+class SkinExample:
+    """Surface points `(P,6)` with weights and prior `(P,J)` (float16), and the skeleton's joints
+    `(J,3)` and parents `(J,)`, all in the sample's Y-up unit cube."""
+
+    points: np.ndarray
+    weights: np.ndarray
+    prior: np.ndarray
+    joints: np.ndarray
+    parents: np.ndarray
+    uuid: str
+
+
+def skin_example(sample: Sample) -> SkinExample:
+    """The sample's stored points with the weights and prior of each one's nearest vertex."""
+    rig = sample.rig
+    weights = rig.weights.toarray() if hasattr(rig.weights, "toarray") else np.asarray(rig.weights)
+    prior = geodesic_prior(rig.mesh.vertices, rig.mesh.faces, rig.skeleton)
+    rng = np.random.default_rng(zlib.crc32(sample.uuid.encode()))
+    points = sample.points[rng.choice(len(sample.points), min(STORED_POINTS, len(sample.points)), replace=False)]
+    nearest = scipy.spatial.cKDTree(rig.mesh.vertices).query(points[:, :3])[1]
+    return SkinExample(points.astype(np.float32), weights[nearest].astype(np.float16), prior[nearest].astype(np.float16),
+                       rig.skeleton.joints.astype(np.float32), rig.skeleton.parents.copy(), sample.uuid)
+
+
+def load_examples(data: Path, max_joints: int, exclude: tuple[str, ...], max_samples: int | None, cache: Path,
+                  workers: int) -> list[SkinExample]:
+    """The usable samples under `data` (the first `max_samples`) as `SkinExample`s, computed once and
+    then read from `cache`."""
+    if cache.exists():
+        return torch.load(cache, weights_only=False)
+    usable = (s for s in iter_samples(data) if s.points is not None and len(s.rig.skeleton) <= max_joints
+              and not s.uuid.startswith(exclude))
+    samples = list(itertools.islice(usable, max_samples))
+    if not samples:
+        raise InputError(f"no usable skinning samples under {data}")
+    log.info("computing geodesic priors for %d samples", len(samples))
+    with ProcessPoolExecutor(workers) as pool:
+        examples = list(pool.map(skin_example, samples, chunksize=8))
+    torch.save(examples, cache)
+    return examples
+
+
+def is_validation(example: SkinExample, percent: int) -> bool:
+    return zlib.crc32(example.uuid.encode()) % 100 < percent
+
+
+def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Turn about the vertical (y), then shrink and shift inside the unit cube."""
+    angle = rng.uniform(0, 2 * np.pi)
+    c, s = np.cos(angle), np.sin(angle)
+    turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    scale = rng.uniform(0.8, 1.0)
+    shift = rng.uniform(-0.5, 0.5, size=3) * (1 - scale) * 0.5
+    xyz = points[:, :3] @ turn.T * scale + shift
+    return np.concatenate([xyz, points[:, 3:] @ turn.T], axis=1), joints @ turn.T * scale + shift
+
+
+def padded(examples: list[SkinExample], rng: np.random.Generator, context: int, queries: int, augmented: bool):
+    """Batch tensors, joints padded to the batch's largest skeleton: context points, their weights and
+    prior, joints, parents' positions, the joint mask, query points and their weights and prior."""
+    joint_count = max(len(e.joints) for e in examples)
+    rows = []
+    for example in examples:
+        order = rng.permutation(len(example.points))[: context + queries]
+        points, joints = example.points[order], example.joints
+        if augmented:
+            points, joints = augment(points, joints, rng)
+        pad = joint_count - len(joints)
+        weights = np.pad(example.weights[order].astype(np.float32), ((0, 0), (0, pad)))
+        prior = np.pad(example.prior[order].astype(np.float32), ((0, 0), (0, pad)))
+        parents = joints[np.maximum(example.parents, 0)]  # the root (parent -1) stands for its own parent
+        rows.append((points, weights, prior, np.pad(joints, ((0, pad), (0, 0))), np.pad(parents, ((0, pad), (0, 0))),
+                     np.arange(joint_count) < len(joints)))
+    points, weights, prior, joints, parents, mask = (torch.tensor(np.stack(column)) for column in zip(*rows))
+
+    def context_and_queries(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return t[:, :context], t[:, context:]
+
+    return (*map(context_and_queries, (points.float(), weights, prior)), joints.float(), parents.float(), mask)
+
+
+def make_batch(examples: list[SkinExample], schedule: DDPMSchedule, config: SkinningModelConfig, queries: int):
+    """A function drawing noised training batches (inputs of `SkinningDenoiser.forward`, then the target)."""
+
+    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
+        rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
+        chosen = [examples[i] for i in rng.integers(0, len(examples), size=size)]
+        (points, query_points), (weights, query_weights), (prior, query_prior), joints, parents, mask = padded(
+            chosen, rng, config.points, queries, augmented=True)
+        t = torch.randint(0, schedule.steps, (size,), generator=generator)
+        noise = torch.randn(weights.shape, generator=generator)
+        noised = schedule.add_noise(2 * weights - 1, noise, t) * mask[:, None]
+        target = (2 * query_weights - 1) * mask[:, None]
+        return points, noised, prior, joints, parents, mask, t, query_points, query_prior, target
+
+    return batch
+
+
+def masked_mse(model: SkinningDenoiser, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """Mean squared error of the predicted clean weights over the slots in use."""
+    *model_inputs, target = inputs
+    mask = model_inputs[5]
+    predicted = model(*model_inputs)
+    return (predicted.float() - target).square().sum() / (mask.sum() * target.shape[1]).clamp(min=1)
+
+
+def validation(examples: list[SkinExample], schedule: DDPMSchedule, config: SkinningModelConfig, queries: int):
+    """A function scoring a model on held-out examples: L1 (summed over joints, as the paper) of its
+    sampled weights and of the prior alone, at the examples' query points."""
+
+    def validate(model: SkinningDenoiser) -> dict[str, float]:
+        model_l1, prior_l1 = [], []
+        for index, example in enumerate(examples):
+            rng = np.random.default_rng(index)
+            (points, query_points), (_, truth), (prior, query_prior), joints, parents, mask = padded(
+                [example], rng, config.points, queries, augmented=False)
+            predicted = sample_weights(model, schedule, points, prior, joints, parents, mask, query_points,
+                                       query_prior, generator=torch.Generator().manual_seed(index))
+            model_l1.append(float((predicted - truth[0]).abs().sum(dim=1).mean()))
+            prior_l1.append(float((query_prior[0] - truth[0]).abs().sum(dim=1).mean()))
+        return {"l1": float(np.mean(model_l1)), "prior_l1": float(np.mean(prior_l1))}
+
+    return validate
+
+
+def train_skinning(
+    data: Path,
+    out: Path,
+    model_config: SkinningModelConfig,
+    config: TrainConfig,
+    device: str = "cpu",
+    exclude: tuple[str, ...] = (),
+    max_samples: int | None = None,
+    queries: int = 1024,
+    validation_percent: int = 3,
+    validated: int = 24,
+    workers: int = 2,
+) -> Path:
+    """Train on every shard sample under `data` (but ids starting with an `exclude` prefix); returns
+    the last checkpoint. Priors are computed once and cached in `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    examples = load_examples(data, model_config.max_joints, exclude, max_samples, out / "examples.pt", workers)
+    held_out = [e for e in examples if is_validation(e, validation_percent)][:validated]
+    training = [e for e in examples if not is_validation(e, validation_percent)]
+    schedule = DDPMSchedule()
+    torch.manual_seed(config.seed)
+    return train(
+        SkinningDenoiser(model_config),
+        {"kind": "skinning", **model_config.to_dict()},
+        make_batch(training, schedule, model_config, queries),
+        validation(held_out, schedule, model_config, queries),
+        config,
+        out,
+        device,
+        objective=masked_mse,
+    )

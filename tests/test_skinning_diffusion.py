@@ -1,0 +1,107 @@
+"""Diffusion skinning: the schedule, the denoiser's joint masking, overfitting one rig, and the weights it gives."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rigcli.data.build import unit_cube_sample
+from rigcli.data.synth.generate import generate
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.skinning.diffusion import DDPMSchedule
+from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.predict import diffusion_weights
+from rigcli.skinning.train import make_batch, masked_mse, skin_example, validation
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+TINY = SkinningModelConfig(width=32, heads=2, latents=16, shape_tokens=4, blocks_per_stage=1, pair_width=16, points=256)
+
+
+def test_oracle_denoiser_walks_ddim_back_to_the_clean_sample() -> None:
+    schedule = DDPMSchedule()
+    generator = torch.Generator().manual_seed(0)
+    x0 = torch.rand(2, 50, 7, generator=generator) * 2 - 1
+    noise = torch.randn(x0.shape, generator=generator, dtype=torch.float64).float()
+    levels = schedule.timesteps(25)
+    assert levels[0] == 999 and levels[-1] == 0 and len(levels) == 25
+    x = schedule.add_noise(x0, noise, torch.full((2,), levels[0]))
+    assert torch.corrcoef(torch.stack([x.flatten(), noise.flatten()]))[0, 1] > 0.99  # the top level is noise
+    for level, next_level in zip(levels, [*levels[1:], None]):
+        x = schedule.step(x0, level, next_level, x)
+        if next_level is not None:  # with the true x0, each step lands where add_noise would put it
+            expected = schedule.add_noise(x0, noise, torch.full((2,), next_level))
+            torch.testing.assert_close(x, expected, atol=1e-5, rtol=0)
+    torch.testing.assert_close(x, x0)
+
+
+def scrambled(config: SkinningModelConfig) -> SkinningDenoiser:
+    """A model whose every layer matters (the zero-initialized residual head and gates are randomized)."""
+    torch.manual_seed(0)
+    model = SkinningDenoiser(config)
+    for parameter in model.parameters():
+        if not parameter.abs().sum():
+            torch.nn.init.normal_(parameter, std=0.2)
+    return model.eval()
+
+
+def test_unused_joint_slots_change_nothing() -> None:
+    model = scrambled(TINY)
+    rng = np.random.default_rng(1)
+    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, 6)), dtype=torch.float32) for n in (64, 40))
+    joints = torch.tensor(rng.uniform(-0.4, 0.4, (1, 5, 3)), dtype=torch.float32)
+    prior = torch.softmax(torch.randn(1, 64, 5), -1)
+    query_prior = torch.softmax(torch.randn(1, 40, 5), -1)
+    noised = torch.randn(1, 64, 5)
+    t = torch.tensor([400])
+
+    def run(slots: int) -> torch.Tensor:
+        """The outputs with the 5 joints padded to `slots`, the padding filled with junk."""
+        pad = slots - 5
+
+        def junk(*shape: int) -> torch.Tensor:
+            return torch.randn(*shape) * 3
+
+        mask = torch.arange(slots)[None] < 5
+        with torch.no_grad():
+            out = model(points, torch.cat([noised, junk(1, 64, pad)], -1), torch.cat([prior, 0 * junk(1, 64, pad)], -1),
+                        torch.cat([joints, junk(1, pad, 3)], 1), torch.cat([joints, junk(1, pad, 3)], 1), mask, t,
+                        queries, torch.cat([query_prior, 0 * junk(1, 40, pad)], -1))
+        assert not out[..., 5:].any()
+        return out[..., :5]
+
+    torch.testing.assert_close(run(5), run(9), atol=1e-5, rtol=0)
+    torch.testing.assert_close(run(5), run(16), atol=1e-5, rtol=0)
+
+
+def test_tiny_model_overfits_one_rig() -> None:
+    sample = unit_cube_sample(generate(3, "humanoid").rig, "one", "humanoid")
+    example = skin_example(sample)
+    schedule = DDPMSchedule()
+    torch.manual_seed(0)
+    model = SkinningDenoiser(TINY)
+    batch = make_batch([example], schedule, TINY, queries=256)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-2)
+    for step in range(300):
+        loss = masked_mse(model, batch(torch.Generator().manual_seed(step), 4))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    scores = validation([example], schedule, TINY, queries=1024)(model.eval())
+    assert scores["l1"] < 0.85 * scores["prior_l1"], scores
+
+
+def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() -> None:
+    mesh = load_mesh(EXAMPLES / "mannequin.obj")
+    skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
+    prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+    weights = diffusion_weights(mesh, skeleton, prior, scrambled(TINY))
+    assert weights.shape == prior.shape
+    assert weights.min() >= 0
+    np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
+    assert np.abs(weights - prior).sum(axis=1).mean() > 0.05  # the (scrambled) model did change them
+    small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
+    assert diffusion_weights(mesh, skeleton, prior, small) is prior
