@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import importlib
 import os
 import resource
 import subprocess
@@ -16,6 +17,8 @@ import trimesh
 from PIL import Image
 
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
+from rigcli.cli.common import run
+from rigcli.cli.rig import command as rig_command
 from rigcli.io.gltf_rig import read_gltf_rig
 from rigcli.io.rignet import read_rignet
 
@@ -57,11 +60,27 @@ def test_example_passes_rigcheck(tmp_path: Path) -> None:
     assert_rigcheck_passes(output, tmp_path / "report")
 
 
-def test_without_skeleton_says_no_model_and_exits_2(tmp_path: Path) -> None:
-    result = rig(MANNEQUIN, "-o", tmp_path / "out.glb")
-    assert result.returncode == 2
-    assert "no skeleton model" in result.stderr
-    assert not any(tmp_path.iterdir())
+def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path) -> None:
+    result = rig(MANNEQUIN, "-o", tmp_path / "out.glb", "--skeleton-only", tmp_path / "out_rig.txt")
+    assert result.returncode == 0, result.stderr
+    skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
+    assert len(skeleton) >= 2
+    rig_back = read_gltf_rig(tmp_path / "out.glb")
+    np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
+
+
+@pytest.mark.parametrize("module, words", [("rigcli.skeleton.generate", "no skeleton model"),
+                                           ("rigcli.skinning.predict", "no skinning model")])
+def test_a_missing_model_is_one_line_and_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                 capsys: pytest.CaptureFixture, module: str, words: str) -> None:
+    monkeypatch.setattr(importlib.import_module(module), "WEIGHTS", tmp_path / "nowhere" / "model.pt")
+    skeleton = [] if "skeleton" in module else ["--skeleton", str(MANNEQUIN_RIG)]
+    with pytest.raises(SystemExit) as exit:
+        run(rig_command, [str(MANNEQUIN), "-o", str(tmp_path / "out.glb"), *skeleton])
+    assert exit.value.code == 2
+    error = capsys.readouterr().err
+    assert words in error and len(error.strip().splitlines()) == 1
+    assert not (tmp_path / "out.glb").exists()
 
 
 def write(path: Path, text: str | bytes) -> Path:

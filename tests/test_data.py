@@ -277,10 +277,6 @@ def test_the_test_set_is_refused(tmp_path: Path) -> None:
 
 
 def test_generated_samples_are_built_with_their_family(tmp_path: Path) -> None:
-    try:
-        import rigcli.data.synth.generate  # noqa: F401
-    except (ImportError, AttributeError):  # a family's module, or its sampler, is not written yet
-        pytest.skip("the category generators have not landed")
     report = build_dataset(tmp_path, [], synth=2, seed=11, poses=3, workers=1)
     samples = RigDataset(tmp_path)
     assert report["failed"] == {} and report["posed_samples"] == 0

@@ -6,7 +6,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 from conftest import assert_rigcheck_passes, requires_rigcheck
 from rigcli.data.synth.generate import FAMILIES

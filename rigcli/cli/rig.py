@@ -15,7 +15,7 @@ from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.pipeline import SkeletonModelMissing, make_skeleton, rig_mesh
+from rigcli.pipeline import SKINNINGS, ModelMissing, Rigger, check_overlap
 from rigcli.rig import Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
 from rigcli.skeleton.tokens import ORDERINGS
@@ -36,6 +36,8 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
               help="Skeleton model: spatial, or hier (root-first hierarchy).")
 @click.option("--seed", default=0, show_default=True, help="Seed for point sampling and resampling.")
+@click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
+              help="Weights: the diffusion model on top of the geodesic prior, or the prior alone.")
 @click.option("--max-influences", default=4, show_default=True, type=click.IntRange(1, 8),
               help="Joints per vertex in the written files (top-k, renormalized).")
 @click.option("--demo-animation", is_flag=True,
@@ -45,7 +47,7 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            ordering: str, seed: int, max_influences: int, demo_animation: bool, naming: str,
+            ordering: str, seed: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
@@ -64,18 +66,23 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         log.warning("--demo-animation: only .glb and .gltf outputs carry the clip")
     start = time.perf_counter()
     mesh = load_mesh(input_path)
-    given = read_rignet(skeleton)[0] if skeleton is not None else None
+    rigger = Rigger(ordering, seed, skinning)
     try:
+        if skeleton is not None:
+            bones = read_rignet(skeleton)[0]
+            check_overlap(mesh, bones)
+        else:
+            bones = rigger.skeleton(mesh)
+        bones = named(bones, naming)
         if skeleton_only is not None:
-            write_rignet(skeleton_only, named(given or make_skeleton(mesh, ordering, seed), naming))
+            write_rignet(skeleton_only, bones)
             log.info("wrote %s", skeleton_only)
         if not outputs and preview is None:
             return 0
-        rig = rig_mesh(mesh, given, ordering, seed)
-    except SkeletonModelMissing as error:
+        rig = Rig(mesh, bones, rigger.weights(mesh, bones))
+    except ModelMissing as error:
         click.echo(f"rig: {error}", err=True)
         return EXIT_UNAVAILABLE
-    rig = Rig(rig.mesh, named(rig.skeleton, naming), rig.weights)
     for path in outputs:
         write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation)
     if preview is not None:
