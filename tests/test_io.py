@@ -160,6 +160,7 @@ def test_fbx_is_read_y_up_in_metres_like_its_obj():
     assert farthest_miss(bind.vertices, obj.vertices) < 1e-5
     assert farthest_miss(obj.vertices, bind.vertices) < 1e-5
     assert len(bind.parts) > 1  # one part per material
+    assert all(part.visual.material.metallicFactor == 0 for part in bind.parts)  # not glTF's default metal
     # saved with the arms lowered: same surface, same height, narrower
     assert saved.vertices.shape == bind.vertices.shape
     assert np.ptp(saved.vertices[:, 1]) == pytest.approx(np.ptp(bind.vertices[:, 1]), rel=0.05)

@@ -278,7 +278,8 @@ def fbx_part(
     vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, color: np.ndarray, image: bytes | None
 ) -> trimesh.Trimesh:
     texture = PIL.Image.open(io.BytesIO(image)) if image else None
-    material = trimesh.visual.material.PBRMaterial(baseColorFactor=color, baseColorTexture=texture)
+    material = trimesh.visual.material.PBRMaterial(baseColorFactor=color, baseColorTexture=texture,
+                                                    metallicFactor=0.0)  # FBX colours are dielectric
     visual = trimesh.visual.TextureVisuals(uv=uv, material=material)
     return trimesh.Trimesh(vertices, faces, visual=visual, process=False)
 
