@@ -1,0 +1,84 @@
+"""Batch throughput: models per minute with 1 and 2 workers on the same folder, and peak memory.
+
+    python benchmarks/batch.py [--data ../shared/data/rigged] [--models 4] [--workers 1 2] [--skeletons]
+                               [--skinning diffusion|prior]
+
+The folder is the `--models` smallest OBJ models of `--data` (linked, not copied). Each worker count
+runs `rig-batch` in a child process into a fresh output folder, and the time is the whole run as a
+user waits for it: worker start, model loading, every file. `--skeletons` skins to the models' own
+`_rig.txt` skeletons instead of generating them. Peak memory is the largest resident set among the
+batch's processes: a worker, since the batch process itself loads no model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from rigcli.pipeline import SKINNINGS
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--models", type=int, default=4)
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--skeletons", action="store_true", help="skin to the given skeletons, do not generate")
+    parser.add_argument("--skinning", choices=SKINNINGS, default="diffusion")
+    args = parser.parse_args()
+    models = sorted((p for p in args.data.glob("*.obj") if p.with_name(f"{p.stem}_rig.txt").is_file()),
+                    key=lambda p: p.stat().st_size)[: args.models]
+
+    with tempfile.TemporaryDirectory() as scratch:
+        inputs, skeletons = Path(scratch, "in"), Path(scratch, "skeletons")
+        inputs.mkdir()
+        skeletons.mkdir()
+        for model in models:
+            (inputs / model.name).symlink_to(model.resolve())
+            (skeletons / f"{model.stem}_rig.txt").symlink_to(model.with_name(f"{model.stem}_rig.txt").resolve())
+        options = ["--skinning", args.skinning] + (["--skeletons", str(skeletons)] if args.skeletons else [])
+        runs = [run(inputs, Path(scratch, f"out{n}"), n, options) for n in args.workers]
+
+    table = Table(title=f"rig-batch on {len(models)} models ({'given' if args.skeletons else 'generated'} skeletons, "
+                        f"{args.skinning} skinning), {os.cpu_count()} cores")
+    for column in ("workers", "rigged", "wall s", "models/min", "vs first row", "mean s/model", "peak MB/worker"):
+        table.add_column(column, justify="right")
+    for n, (rigged, seconds, per_model, peak_mb) in zip(args.workers, runs):
+        rate = rigged / seconds * 60
+        ratio = rate / (runs[0][0] / runs[0][1] * 60) if runs[0][0] else float("nan")
+        table.add_row(str(n), f"{rigged}/{len(models)}", f"{seconds:.1f}", f"{rate:.2f}", f"{ratio:.2f}x",
+                      f"{per_model:.1f}", f"{peak_mb:.0f}")
+    Console().print(table)
+
+
+def run(inputs: Path, out: Path, workers: int, options: list[str]) -> tuple[int, float, float, float]:
+    """Files rigged, wall seconds, mean seconds per rigged file, and peak resident MB of one batch."""
+    report = out.with_suffix(".json")
+    command = [sys.executable, "-m", "rigcli.cli.batch", str(inputs), "-o", str(out),
+               "--workers", str(workers), "--report", str(report), *options]
+    start = time.perf_counter()
+    child = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+    # wait4's usage covers the child and every descendant it waited for: its workers.
+    _, status, usage = os.wait4(child.pid, 0)
+    seconds = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) == 2:  # a model is missing: rig-batch has said which
+        sys.exit(2)
+    files = json.loads(report.read_text())["files"]
+    rigged = [entry for entry in files if entry["status"] == "ok"]
+    per_model = sum(entry["seconds"] for entry in rigged) / max(len(rigged), 1)
+    return len(rigged), seconds, per_model, usage.ru_maxrss / 1024
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,340 @@
+"""Rig a folder of meshes: plan each file's outputs, run the files on a supervised pool of workers, report.
+
+Each worker keeps one `Rigger`, so its models load once. A file that fails, takes longer than the
+timeout or kills its worker is recorded and the batch goes on; a hung or dead worker is replaced.
+Writers go through `atomic_output`, so an output that exists is whole: that is what `skip_existing`
+trusts, and the temporary files a killed writer leaves behind are removed, never taken as done.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import logging
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from rigcli.errors import RigcliError
+from rigcli.export.formats import write_rig
+from rigcli.io.atomic import atomic_output
+from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.pipeline import ModelMissing, Rigger
+
+OK, SKIPPED, FAILED, TIMEOUT = "ok", "skipped", "failed", "timeout"
+STATUSES = (OK, SKIPPED, FAILED, TIMEOUT)
+
+# Output formats by name, as the suffix that picks their writer (`rigcli.export.formats`).
+FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One input file and the files to make of it. Paths are absolute, so a worker anywhere finds them."""
+
+    source: Path
+    outputs: tuple[Path, ...]
+    skeleton: Path | None = None  # a given RigNet skeleton; None: the model generates one
+
+
+@dataclass(frozen=True)
+class Result:
+    """What became of one input: a status from `STATUSES`, and the error line when it did not succeed."""
+
+    source: Path
+    status: str
+    seconds: float = 0.0
+    outputs: tuple[Path, ...] = ()
+    joints: int | None = None
+    bones: int | None = None
+    error: str | None = None
+    warnings: tuple[str, ...] = ()
+
+    def to_json(self) -> dict:
+        return {
+            "input": str(self.source),
+            "status": self.status,
+            "seconds": round(self.seconds, 3),
+            "joints": self.joints,
+            "bones": self.bones,
+            "outputs": [str(path) for path in self.outputs],
+            "error": self.error,
+            "warnings": list(self.warnings),
+        }
+
+
+def plan(
+    in_dir: Path,
+    out_dir: Path,
+    suffixes: Sequence[str],
+    recursive: bool = False,
+    skeletons: Path | None = None,
+) -> list[Task]:
+    """A task for every mesh file in `in_dir`, in path order; its outputs mirror the tree under `out_dir`.
+
+    in/a/b.obj becomes out/a/b.glb for suffix ".glb", with the skeleton skeletons/a/b_rig.txt when
+    `skeletons` is given. Entries that are not folders are taken, so a broken link or a special file
+    is reported rather than silently passed over. Files under `out_dir` are never inputs.
+    """
+    for folder, what in ((in_dir, "input"), (skeletons, "skeleton")):
+        if folder is not None and not folder.is_dir():
+            raise RigcliError(f"{what} folder {folder} {'is not a folder' if folder.exists() else 'does not exist'}")
+    in_dir, out_dir = in_dir.resolve(), out_dir.resolve()
+    skeletons = skeletons.resolve() if skeletons is not None else None
+    if out_dir == in_dir:
+        raise RigcliError("the output folder must not be the input folder: outputs would mix with the inputs")
+    entries = in_dir.rglob("*") if recursive else in_dir.iterdir()
+    sources = sorted(
+        path for path in entries
+        if path.suffix.lower() in SUPPORTED_EXTENSIONS and not path.is_dir() and out_dir not in path.parents
+    )
+    tasks = []
+    for source in sources:
+        relative = source.relative_to(in_dir)
+        stem = relative.parent / relative.stem
+        outputs = tuple(out_dir / f"{stem}{suffix}" for suffix in suffixes)
+        skeleton = skeletons / f"{stem}_rig.txt" if skeletons is not None else None
+        tasks.append(Task(source, outputs, skeleton))
+    return tasks
+
+
+def triage(tasks: Iterable[Task], skip_existing: bool) -> tuple[list[Task], list[Result]]:
+    """The tasks to run, and the results of those that need no run.
+
+    An input whose outputs an earlier one already writes (a.obj and a.fbx both make a.glb) fails;
+    with `skip_existing`, one whose outputs all exist is skipped. Temporary files that killed writers
+    left beside the outputs are removed.
+    """
+    writers: dict[Path, Path] = {}
+    todo, settled = [], []
+    for task in tasks:
+        other = next((writers[path] for path in task.outputs if path in writers), None)
+        if other is not None:
+            error = f"{other.name} makes the same {task.outputs[0].name}; rename one of them"
+            settled.append(Result(task.source, FAILED, error=error))
+            continue
+        writers.update(dict.fromkeys(task.outputs, task.source))
+        remove_temporaries(task)
+        if skip_existing and all(path.is_file() for path in task.outputs):
+            settled.append(Result(task.source, SKIPPED, outputs=task.outputs))
+        else:
+            todo.append(task)
+    return todo, settled
+
+
+def remove_temporaries(task: Task) -> None:
+    """Delete what a writer killed mid-way left for `task`: `atomic_output` names it `.NAME.*.tmp`."""
+    for output in task.outputs:
+        for temporary in output.parent.glob(f".{glob.escape(output.name)}.*.tmp"):
+            temporary.unlink(missing_ok=True)
+
+
+def thread_variables(threads: int) -> dict[str, str]:
+    """The environment that holds a worker's OpenMP, BLAS and torch pools to `threads` threads."""
+    return dict.fromkeys(THREAD_VARIABLES, str(threads))
+
+
+def cpu_count() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+# What a worker reports besides results.
+
+
+@dataclass(frozen=True)
+class Ready:
+    """A worker has loaded its models and takes tasks."""
+
+
+@dataclass(frozen=True)
+class Unavailable:
+    """A worker cannot rig at all: a model it needs is not installed."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
+class Died:
+    """A worker process ended without being asked to."""
+
+    reason: str
+
+
+Event = Ready | Unavailable | Died | Result
+
+
+@dataclass(frozen=True)
+class WorkerSettings:
+    """How every worker of a batch rigs (see `Rigger`)."""
+
+    ordering: str = "spatial"
+    seed: int = 0
+    skinning: str = "diffusion"
+    generate: bool = True  # skeletons come from the model; False when every task gives its own
+
+
+class Warnings(logging.Handler):
+    """Collects the rigcli warnings of the file being rigged, to send back with its result."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+class Worker:
+    """One worker's rigging: a `Rigger` whose models stay loaded from file to file.
+
+    Made once per worker process; it takes over the process's rigcli log, whose warnings go back
+    with each result instead of onto a terminal that shows the batch's progress.
+    """
+
+    def __init__(self, settings: WorkerSettings) -> None:
+        self.settings = settings
+        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning)
+        self.warnings = Warnings()
+        logger = logging.getLogger("rigcli")
+        logger.addHandler(self.warnings)
+        logger.propagate = False
+
+    def warm_up(self) -> Ready | Unavailable:
+        """Load the models now, so that a file's timeout counts that file's work only."""
+        try:
+            if self.settings.generate:
+                self.rigger.skeleton_model
+            if self.settings.skinning == "diffusion":
+                self.rigger.skinning_model
+        except ModelMissing as error:
+            return Unavailable(str(error))
+        return Ready()
+
+    def rig(self, task: Task) -> Result:
+        """Rig `task`'s file into its outputs. A file that cannot be rigged gives a FAILED result, never an exception."""
+        self.warnings.messages.clear()
+        start = time.perf_counter()
+        try:
+            mesh = load_mesh(task.source)
+            skeleton = read_rignet(task.skeleton)[0] if task.skeleton is not None else None
+            rig = self.rigger.rig(mesh, skeleton)
+            for output in task.outputs:
+                output.parent.mkdir(parents=True, exist_ok=True)
+                write_rig(output, rig)
+        except Exception as error:  # whatever one file does, the worker goes on to the next
+            reason = str(error) if isinstance(error, RigcliError) else f"{type(error).__name__}: {error}"
+            return Result(task.source, FAILED, time.perf_counter() - start, error=reason,
+                          warnings=tuple(self.warnings.messages))
+        return Result(
+            task.source, OK, time.perf_counter() - start, task.outputs,
+            joints=len(rig.skeleton), bones=len(rig.skeleton.bones), warnings=tuple(self.warnings.messages),
+        )
+
+
+class Pool(Protocol):
+    """Slots `0..size-1`, each holding at most one worker (see `rigcli.workers`)."""
+
+    size: int
+
+    def start(self, slot: int) -> None:
+        """Start a worker in `slot`; a `Ready`, `Unavailable` or `Died` event follows."""
+
+    def submit(self, slot: int, task: Task) -> None:
+        """Give the ready worker in `slot` a task; its `Result` (or `Died`) event follows."""
+
+    def wait(self, timeout: float | None) -> list[tuple[int, Event]]:
+        """The events that arrive within `timeout` seconds (None: until one does), with their slots."""
+
+    def stop(self, slot: int) -> None:
+        """Kill the worker in `slot`, whatever it is doing; its pending events are dropped."""
+
+    def __enter__(self) -> Pool:
+        """The pool, whose workers are all stopped when the block ends."""
+
+    def __exit__(self, *exc_info: object) -> None: ...
+
+
+def supervise(pool: Pool, tasks: Sequence[Task], timeout: float | None, record: Callable[[Result], None]) -> None:
+    """Rig `tasks` on `pool`'s workers, calling `record` with each result as it arrives.
+
+    Each free worker takes the next task. One that spends more than `timeout` seconds on a file, or
+    dies, is stopped, its file recorded (TIMEOUT or FAILED) and its partial outputs removed, and a
+    fresh worker takes its slot. Raises `ModelMissing` when workers lack a model they need, and
+    `RigcliError` when a worker cannot start.
+    """
+    pending = deque(tasks)
+    running: dict[int, tuple[Task, float]] = {}
+    starting: set[int] = set()
+
+    def start(slot: int) -> None:
+        if pending:
+            pool.start(slot)
+            starting.add(slot)
+
+    def give_work(slot: int) -> None:
+        if not pending:
+            pool.stop(slot)
+            return
+        task = pending.popleft()
+        pool.submit(slot, task)
+        running[slot] = (task, time.monotonic())
+
+    def lose(slot: int, status: str, error: str) -> None:
+        task, started = running.pop(slot)
+        pool.stop(slot)
+        remove_temporaries(task)
+        record(Result(task.source, status, time.monotonic() - started, error=error))
+        start(slot)
+
+    for slot in range(min(pool.size, len(pending))):
+        start(slot)
+    try:
+        while running or starting:
+            deadlines = [started + timeout for _, started in running.values()] if timeout is not None else []
+            wait = max(0.0, min(deadlines) - time.monotonic()) if deadlines else None
+            for slot, event in pool.wait(wait):
+                if isinstance(event, Ready):
+                    starting.discard(slot)
+                    give_work(slot)
+                elif isinstance(event, Unavailable):
+                    raise ModelMissing(event.reason)
+                elif isinstance(event, Result):
+                    running.pop(slot)
+                    record(event)
+                    give_work(slot)
+                elif slot in starting:
+                    raise RigcliError(f"a worker process could not start ({event.reason})")
+                else:
+                    lose(slot, FAILED, f"the worker rigging it died ({event.reason})")
+            for slot, (_, started) in list(running.items()):
+                if timeout is not None and time.monotonic() - started > timeout:
+                    lose(slot, TIMEOUT, f"took longer than the {timeout:g} s timeout; its worker was stopped")
+    finally:
+        for slot in starting | running.keys():
+            pool.stop(slot)
+        for task, _ in running.values():
+            remove_temporaries(task)
+
+
+def succeeded(results: Iterable[Result]) -> bool:
+    """Whether every file is rigged, now or before."""
+    return all(result.status in (OK, SKIPPED) for result in results)
+
+
+def write_report(path: Path, results: Iterable[Result]) -> None:
+    """The JSON report: status counts, then every file in path order."""
+    ordered = sorted(results, key=lambda result: result.source)
+    report = {
+        "counts": {status: sum(result.status == status for result in ordered) for status in STATUSES},
+        "files": [result.to_json() for result in ordered],
+    }
+    with atomic_output(path) as temporary:
+        temporary.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
