@@ -8,10 +8,8 @@ trusts, and the temporary files a killed writer leaves behind are removed, never
 
 from __future__ import annotations
 
-import glob
 import json
 import logging
-import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
@@ -21,7 +19,7 @@ from typing import Protocol
 
 from rigcli.errors import RigcliError
 from rigcli.export.formats import write_rig
-from rigcli.io.atomic import atomic_output
+from rigcli.io.atomic import atomic_output, leftover_temporaries
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import ModelMissing, Rigger
@@ -32,7 +30,6 @@ STATUSES = (OK, SKIPPED, FAILED, TIMEOUT)
 # Output formats by name, as the suffix that picks their writer (`rigcli.export.formats`).
 FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -130,20 +127,10 @@ def triage(tasks: Iterable[Task], skip_existing: bool) -> tuple[list[Task], list
 
 
 def remove_temporaries(task: Task) -> None:
-    """Delete what a writer killed mid-way left for `task`: `atomic_output` names it `.NAME.*.tmp`."""
+    """Delete what a writer killed mid-way left for `task`."""
     for output in task.outputs:
-        for temporary in output.parent.glob(f".{glob.escape(output.name)}.*.tmp"):
+        for temporary in leftover_temporaries(output):
             temporary.unlink(missing_ok=True)
-
-
-def thread_variables(threads: int) -> dict[str, str]:
-    """The environment that holds a worker's OpenMP, BLAS and torch pools to `threads` threads."""
-    return dict.fromkeys(THREAD_VARIABLES, str(threads))
-
-
-def cpu_count() -> int:
-    """The cores this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 # What a worker reports besides results.
@@ -178,7 +165,8 @@ class WorkerSettings:
     ordering: str = "spatial"
     seed: int = 0
     skinning: str = "diffusion"
-    generate: bool = True  # skeletons come from the model; False when every task gives its own
+    generator: str = "transformer"
+    generate: bool = True  # skeletons are generated; False when every task gives its own
 
 
 class Warnings(logging.Handler):
@@ -201,7 +189,7 @@ class Worker:
 
     def __init__(self, settings: WorkerSettings) -> None:
         self.settings = settings
-        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning)
+        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning, settings.generator)
         self.warnings = Warnings()
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)
@@ -210,7 +198,7 @@ class Worker:
     def warm_up(self) -> Ready | Unavailable:
         """Load the models now, so that a file's timeout counts that file's work only."""
         try:
-            if self.settings.generate:
+            if self.settings.generate and self.settings.generator == "transformer":
                 self.rigger.skeleton_model
             if self.settings.skinning == "diffusion":
                 self.rigger.skinning_model

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from rigcli.skinning.model import SkinningDenoiser
 
 SKINNINGS = ("diffusion", "prior")
+GENERATORS = ("transformer", "geometric")
 
 
 class ModelMissing(RigcliError):
@@ -31,6 +32,7 @@ class Rigger:
     ordering: str = "spatial"
     seed: int = 0
     skinning: str = "diffusion"
+    generator: str = "transformer"
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
@@ -51,7 +53,12 @@ class Rigger:
         return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
 
     def skeleton(self, mesh: Mesh) -> Skeleton:
-        """The shipped transformer's skeleton for `mesh`, in the mesh's frame."""
+        """A skeleton for `mesh` in the mesh's frame: the shipped transformer's, or with `generator`
+        "geometric" the mesh's simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
+        if self.generator == "geometric":
+            from rigcli.skeleton.geometric import geometric_skeleton
+
+            return geometric_skeleton(mesh.vertices, mesh.faces)
         from rigcli.skeleton.generate import generate_skeleton
 
         return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed)
@@ -65,7 +72,7 @@ class Rigger:
         if not path.is_file():
             raise ModelMissing(
                 f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
-                "pass a skeleton with --skeleton RIG.txt"
+                "give one yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
         return load_model(path)[0]
 

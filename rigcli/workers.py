@@ -17,9 +17,9 @@ import socket
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 
-from rigcli.batch import Died, Event, Task, Worker, WorkerSettings, cpu_count, thread_variables
-from rigcli.data.build import environment
+from rigcli.batch import Died, Event, Task, Worker, WorkerSettings
 from rigcli.errors import RigcliError
+from rigcli.threads import cpu_count, environment, thread_variables
 
 
 class RayMissing(RigcliError):

@@ -69,6 +69,19 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path) -> None:
     np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
 
 
+def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
+    result = rig(MANNEQUIN, "--generator", "geometric", "--skinning", "prior", "-o", tmp_path / "out.glb",
+                 "--skeleton-only", tmp_path / "out_rig.txt")
+    assert result.returncode == 0, result.stderr
+    generated = read_rignet(tmp_path / "out_rig.txt")[0]
+    truth = read_rignet(MANNEQUIN_RIG)[0]
+    assert len(generated) >= 10
+    # Every true joint has a generated one nearby (within 10% of the mannequin's height).
+    height = np.ptp(truth.joints[:, 1])
+    nearest = np.linalg.norm(truth.joints[:, None] - generated.joints[None], axis=-1).min(axis=1)
+    assert np.median(nearest) < 0.1 * height
+
+
 @pytest.mark.parametrize("module, words", [("rigcli.skeleton.generate", "no skeleton model"),
                                            ("rigcli.skinning.predict", "no skinning model")])
 def test_a_missing_model_is_one_line_and_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

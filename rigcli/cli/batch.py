@@ -28,7 +28,7 @@ from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
 from rigcli.errors import RigcliError
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
-from rigcli.pipeline import SKINNINGS, ModelMissing
+from rigcli.pipeline import GENERATORS, SKINNINGS, ModelMissing
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.workers import ProcessPool, RayMissing, RayPool
 
@@ -53,6 +53,8 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help=f"Comma-separated output formats: {', '.join(FORMATS)} (_rig.txt).")
 @click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
               help="Skeleton model: spatial, or hier (root-first hierarchy).")
+@click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
+              help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
 @click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
               help="Weights: the diffusion model on top of the geodesic prior, or the prior alone.")
 @click.option("--skeletons", type=click.Path(path_type=Path),
@@ -66,7 +68,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], ordering: str,
-            skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
+            generator: str, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
@@ -81,7 +83,7 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
         raise RigcliError(f"no mesh files ({', '.join(SUPPORTED_EXTENSIONS)}) in {in_dir}{hint}")
     make_folder(out_dir)
     todo, results = triage(tasks, skip_existing)
-    settings = WorkerSettings(ordering, skinning=skinning, generate=skeletons is None)
+    settings = WorkerSettings(ordering, skinning=skinning, generator=generator, generate=skeletons is None)
     start = time.perf_counter()
     try:
         with progress(in_dir.resolve(), len(tasks), results) as show:

@@ -19,11 +19,9 @@ A job that fails is recorded in `build_report.json` and the build goes on.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import multiprocessing
-import os
 import time
 import traceback
 import zlib
@@ -50,6 +48,7 @@ from rigcli.io.npz import Sample, read_articulation_npz, write_articulation_npz
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Rig
+from rigcli.threads import environment, thread_variables
 
 RIG_SUFFIX = "_rig.txt"
 GLTF_SUFFIXES = (".glb", ".gltf")
@@ -57,10 +56,6 @@ UNREAD_SUFFIXES = {".fbx": "FBX skins are not read; convert the file to GLB (Ble
 MANIFEST = "MANIFEST.tsv"
 REPORT = "build_report.json"
 UNKNOWN = "unknown"
-
-# Workers start with one BLAS/OpenMP/torch thread each, so W workers keep to W cores.
-SINGLE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-
 
 @dataclass(frozen=True)
 class Source:
@@ -279,25 +274,11 @@ def run_jobs(work: Callable[[Job], JobResult], jobs: list[Job], workers: int) ->
         yield from map(work, jobs)
         return
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        # Spawned workers inherit the environment when `map` submits the jobs and starts them.
-        with environment(SINGLE_THREAD):
+        # Spawned workers inherit the environment when `map` submits the jobs and starts them; one
+        # thread each keeps W workers to W cores.
+        with environment(thread_variables(1)):
             results = pool.map(work, jobs)
         yield from results
-
-
-@contextlib.contextmanager
-def environment(variables: dict[str, str]) -> Iterator[None]:
-    """`variables` set in `os.environ` for the block, then restored."""
-    saved = {name: os.environ.get(name) for name in variables}
-    os.environ.update(variables)
-    try:
-        yield
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 class ShardWriter:

@@ -1,0 +1,35 @@
+"""Keeping worker processes to their share of the cores: thread-pool variables set while they start."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+# Read once by OpenMP (torch), OpenBLAS and MKL when a process imports them.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def thread_variables(threads: int) -> dict[str, str]:
+    """The environment that holds a worker's OpenMP, BLAS and torch pools to `threads` threads."""
+    return dict.fromkeys(THREAD_VARIABLES, str(threads))
+
+
+def cpu_count() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def environment(variables: dict[str, str]) -> Iterator[None]:
+    """`variables` set in `os.environ` for the block, then restored."""
+    saved = {name: os.environ.get(name) for name in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
