@@ -15,7 +15,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from rigcli.layers import Block, fourier_features
+from rigcli.layers import Block, ShapeEncoder
 from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
 
 
@@ -39,35 +39,14 @@ class SkeletonModelConfig:
         return asdict(self)
 
 
-class ShapeEncoder(nn.Module):
-    """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens."""
-
-    def __init__(self, config: SkeletonModelConfig) -> None:
-        super().__init__()
-        self.register_buffer("frequencies", math.pi * 2.0 ** torch.arange(config.fourier_frequencies))
-        features = 3 + 3 + 2 * 3 * config.fourier_frequencies
-        self.embed = nn.Linear(features, config.width)
-        self.queries = nn.Parameter(torch.randn(config.shape_tokens, config.width) * 0.02)
-        self.read = Block(config.width, config.heads, cross=True)
-        self.refine = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.encoder_layers))
-        self.norm = nn.LayerNorm(config.width)
-
-    def forward(self, points: torch.Tensor) -> torch.Tensor:
-        xyz, normals = points[..., :3], points[..., 3:6]
-        features = self.embed(torch.cat([xyz, normals, fourier_features(xyz, self.frequencies)], dim=-1))
-        latents = self.read(self.queries.expand(len(points), -1, -1), context=features)
-        for block in self.refine:
-            latents = block(latents)
-        return self.norm(latents)
-
-
 class SkeletonTransformer(nn.Module):
     """Next-token model over skeleton tokens conditioned on a prefix of shape tokens."""
 
     def __init__(self, config: SkeletonModelConfig) -> None:
         super().__init__()
         self.config = config
-        self.encoder = ShapeEncoder(config)
+        self.encoder = ShapeEncoder(config.width, config.heads, config.shape_tokens, config.encoder_layers,
+                                    config.fourier_frequencies)
         self.token_embedding = nn.Embedding(VOCAB_SIZE, config.width)
         self.position_embedding = nn.Embedding(config.max_sequence, config.width)
         self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.decoder_layers))
