@@ -1,0 +1,182 @@
+"""Skinning quality and time of the geodesic prior, the diffusion model and Blender's bone heat.
+
+    python benchmarks/skinning_quality.py [--model weights/skinning.pt] [--data ../shared/data/rigged]
+                                          [--bpy-python PYTHON] [--bone-heat-scale 1] [--json out.json]
+
+For every NAME.obj + NAME_rig.txt in the folder, each method's weights on the ground-truth skeleton are
+scored against the artist's (precision/recall of influences > 1e-4, average L1 per vertex, deformation
+error over 10 random poses in the unit cube): the volumetric geodesic prior; the straight-line prior
+(the same bones and falloff over straight-line distances: what the volume adds); the diffusion model on
+top of the prior (`--model`: shipped weights or a training checkpoint; its time includes the prior's);
+and Blender's Automatic Weights (bone heat, see bone_heat.py; its time is Blender's parenting alone).
+Every method runs in this one process, and the summary gives ratios to the prior.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
+from rigcli.eval.skinning import Weights, deformation_error, skinning_metrics
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.rig import Mesh, Skeleton
+from rigcli.skinning.geodesic import geodesic_prior, owned_segments, segment_distances, weights_from_distances
+from rigcli.skinning.predict import WEIGHTS, diffusion_weights, load_denoiser
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+# A method gives weights (V,J) for a mesh and its skeleton, and the seconds they took.
+Method = Callable[[Mesh, Skeleton], tuple[np.ndarray, float]]
+
+METRICS = ("precision", "recall", "avg_l1", "deformation", "seconds")
+
+FOOTNOTE = (
+    "Bone heat sees each mesh in its file's units (times --bone-heat-scale). Its unweighted vertices are scored\n"
+    "as Blender leaves them: no influence at all (precision 0, recall 0, L1 1), and at rest when posed, as\n"
+    "Blender's Armature modifier leaves a vertex no group holds (weight 1 on the root, which these poses never\n"
+    "turn). Ratios are to the geodesic prior's mean."
+)
+
+
+def prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
+    return geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+
+
+def straight_line_prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
+    """The same bones and falloff as the prior, with straight-line distances: what the volume adds."""
+    cube = UnitCube.fit(mesh.vertices)
+    unit = cube.apply_skeleton(skeleton)
+    distances = segment_distances(cube.apply(mesh.vertices), *owned_segments(unit.joints, unit.parents))
+    return weights_from_distances(distances)
+
+
+def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
+    def method(mesh: Mesh, skeleton: Skeleton) -> tuple[np.ndarray, float]:
+        start = time.perf_counter()
+        weights = weights_of(mesh, skeleton)
+        return weights, time.perf_counter() - start
+    return method
+
+
+def methods(checkpoint: Path | None, python: str | None, scale: float) -> dict[str, Method]:
+    """Prior and straight-line prior always; diffusion given a checkpoint, bone heat given a bpy Python
+    (Blender seeing the mesh times `scale`)."""
+    chosen = {"prior": timed(prior), "straight line": timed(straight_line_prior)}
+    if checkpoint is not None:
+        model = load_denoiser(checkpoint)
+        chosen["diffusion"] = timed(
+            lambda mesh, skeleton: diffusion_weights(mesh, skeleton, prior(mesh, skeleton), model))
+    if python is not None:
+        def blender(mesh: Mesh, skeleton: Skeleton) -> tuple[np.ndarray, float]:
+            result = bone_heat(mesh.vertices, mesh.faces, skeleton, python, scale)
+            return result.weights, result.seconds
+        chosen["bone heat"] = blender
+    return chosen
+
+
+def scores(weights: np.ndarray, truth: Weights, skeleton: Skeleton, vertices: np.ndarray) -> dict[str, float]:
+    """`skinning_metrics`, with unweighted vertices at rest when posed (see FOOTNOTE), and their count."""
+    cube = UnitCube.fit(vertices)
+    metrics = skinning_metrics(weights, truth, skeleton, vertices, cube)
+    unweighted = weights.sum(axis=1) <= 0
+    if unweighted.any():
+        at_rest = weights.copy()
+        at_rest[unweighted, skeleton.root] = 1.0
+        metrics["deformation"] = deformation_error(
+            at_rest, truth, cube.apply_skeleton(skeleton), cube.apply(vertices))
+    return {**metrics, "unweighted": int(unweighted.sum())}
+
+
+def evaluate(folder: Path, name: str, chosen: dict[str, Method]) -> dict:
+    mesh = load_mesh(folder / f"{name}.obj")
+    skeleton, truth = read_rignet(folder / f"{name}_rig.txt", len(mesh.vertices))
+    row = {"vertices": len(mesh.vertices), "joints": len(skeleton), "parts": mesh.to_trimesh().body_count}
+    for key, method in chosen.items():
+        weights, seconds = method(mesh, skeleton)
+        row[key] = {**scores(weights, truth, skeleton, mesh.vertices), "seconds": seconds}
+    return row
+
+
+def add_model_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--model", type=Path, help=f"skinning weights or a training checkpoint (default {WEIGHTS})")
+
+
+def chosen_checkpoint(choice: Path | None) -> Path | None:
+    """`--model`, else the shipped weights; None (with a note on stdout) when there are none."""
+    if choice is None and not WEIGHTS.is_file():
+        print(f"diffusion skipped: {WEIGHTS} does not exist (pass --model, e.g. a training checkpoint)")
+        return None
+    return choice or WEIGHTS
+
+
+def checkpoint_label(path: Path) -> str:
+    """The path, and the training step when the checkpoint records one."""
+    step = torch.load(path, map_location="cpu", weights_only=True).get("step")
+    return str(path) if step is None else f"{path}, step {step}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_model_option(parser)
+    parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--json", type=Path)
+    add_bone_heat_options(parser)
+    args = parser.parse_args()
+    checkpoint = chosen_checkpoint(args.model)
+    chosen = methods(checkpoint, bpy_python(args.bpy_python), args.bone_heat_scale)
+
+    names = sorted(p.name[: -len("_rig.txt")] for p in args.data.glob("*_rig.txt"))
+    evaluate(args.data, names[0], chosen)  # first calls pay for lazy initialization (torch, scipy): not timed
+    rows = {name: evaluate(args.data, name, chosen) for name in names}
+    mean = {key: {m: float(np.mean([row[key][m] for row in rows.values()])) for m in METRICS} for key in chosen}
+    # Per method, each model's count of vertices left with no weight.
+    unweighted = {key: [row[key]["unweighted"] for row in rows.values()] for key in chosen}
+
+    console = Console(width=140)
+    for key in chosen:
+        title = key + (f" ({checkpoint_label(checkpoint)})" if key == "diffusion" else "")
+        table = Table(title=f"{title} on {args.data}")
+        for column in ("model", "V", "J", "parts", "prec%", "rec%", "L1", "deform", "s", "unweighted"):
+            table.add_column(column, justify="left" if column == "model" else "right")
+        for name, row in rows.items():
+            table.add_row(name, str(row["vertices"]), str(row["joints"]), str(row["parts"]),
+                          *formatted(row[key]), str(row[key]["unweighted"]))
+        table.add_row("mean", "", "", "", *formatted(mean[key]), f"{np.mean(unweighted[key]):.1f}")
+        console.print(table)
+
+    table = Table(title=f"mean over {len(rows)} models, ground-truth skeletons")
+    for column in ("method", "prec%", "rec%", "L1", "deform", "s", "unweighted", "on models", "L1 / prior",
+                   "deform / prior", "s / prior"):
+        table.add_column(column, justify="left" if column == "method" else "right")
+    base = mean["prior"]
+    for key in chosen:
+        m = mean[key]
+        table.add_row(key, *formatted(m), str(sum(unweighted[key])), str(np.count_nonzero(unweighted[key])),
+                      f"{m['avg_l1'] / base['avg_l1']:.2f}", f"{m['deformation'] / base['deformation']:.2f}",
+                      f"{m['seconds'] / base['seconds']:.2f}")
+    console.print(table)
+    print(FOOTNOTE)
+    if args.json:
+        label = checkpoint and checkpoint_label(checkpoint)
+        args.json.write_text(json.dumps({"checkpoint": label, "models": rows, "mean": mean}, indent=1))
+
+
+def formatted(metrics: dict[str, float]) -> list[str]:
+    """precision, recall, L1, deformation and seconds as the tables print them."""
+    return [f"{metrics['precision']:.1f}", f"{metrics['recall']:.1f}", f"{metrics['avg_l1']:.3f}",
+            f"{metrics['deformation']:.4f}", f"{metrics['seconds']:.2f}"]
+
+
+if __name__ == "__main__":
+    main()
