@@ -37,7 +37,7 @@ class BoneHeat:
 
 def add_bone_heat_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bpy-python", help="a Python that imports bpy (default: rigcheck's, else this one "
-                                             "if it has bpy, else bone heat is skipped)")
+                                             "if it has bpy, else bone heat is skipped); 'none' skips it")
     parser.add_argument("--bone-heat-scale", type=float, default=1.0,
                         help="scale the mesh by this for Blender (bone heat fails on small dense meshes; "
                              "scaling up is the usual workaround)")
@@ -45,6 +45,8 @@ def add_bone_heat_options(parser: argparse.ArgumentParser) -> None:
 
 def bpy_python(choice: str | None) -> str | None:
     """The Python to run bone heat under, or None (with a note on stdout) when there is none."""
+    if choice == "none":
+        return None
     if choice:
         return choice
     if RIGCHECK_PYTHON.is_file():

@@ -164,7 +164,7 @@ class WorkerSettings:
 
     ordering: str = "spatial"
     seed: int = 0
-    skinning: str = "diffusion"
+    skinning: str = "prior"
     generator: str = "transformer"
     generate: bool = True  # skeletons are generated; False when every task gives its own
 

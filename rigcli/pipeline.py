@@ -31,7 +31,7 @@ class Rigger:
 
     ordering: str = "spatial"
     seed: int = 0
-    skinning: str = "diffusion"
+    skinning: str = "prior"
     generator: str = "transformer"
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
@@ -86,7 +86,7 @@ class Rigger:
 
 
 def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0,
-             skinning: str = "diffusion") -> Rig:
+             skinning: str = "prior") -> Rig:
     """Rig one mesh (see `Rigger.rig`)."""
     return Rigger(ordering, seed, skinning).rig(mesh, skeleton)
 

@@ -87,7 +87,7 @@ def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
 def test_a_missing_model_is_one_line_and_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                  capsys: pytest.CaptureFixture, module: str, words: str) -> None:
     monkeypatch.setattr(importlib.import_module(module), "WEIGHTS", tmp_path / "nowhere" / "model.pt")
-    skeleton = [] if "skeleton" in module else ["--skeleton", str(MANNEQUIN_RIG)]
+    skeleton = [] if "skeleton" in module else ["--skeleton", str(MANNEQUIN_RIG), "--skinning", "diffusion"]
     with pytest.raises(SystemExit) as exit:
         run(rig_command, [str(MANNEQUIN), "-o", str(tmp_path / "out.glb"), *skeleton])
     assert exit.value.code == 2
