@@ -6,6 +6,7 @@ trains with DistributedDataParallel on N GPUs or processes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -21,23 +22,40 @@ from rigcli.training import TrainConfig
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 
 
+def training_options(batch_size: int) -> Callable[[Callable], Callable]:
+    """The options every trainer takes: data, device, the `TrainConfig` schedule, exclusions, seed."""
+    options = [
+        click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build)."),
+        click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
+        click.option("--steps", default=TrainConfig.steps, show_default=True),
+        click.option("--batch-size", default=batch_size, show_default=True),
+        click.option("--lr", "learning_rate", default=TrainConfig.learning_rate, show_default=True),
+        click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True),
+        click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True),
+        click.option("--validate-every", default=TrainConfig.validate_every, show_default=True),
+        click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast."),
+        click.option("--exclude-prefix", multiple=True,
+                     help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs)."),
+        click.option("--seed", default=0, show_default=True),
+    ]
+
+    def decorate(command: Callable) -> Callable:
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate
+
+
 @click.group(name="rig-train")
 def command() -> None:
     """Train rigcli's models with rigcli's own training code."""
 
 
 @command.command()
-@click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build).")
+@training_options(batch_size=TrainConfig.batch_size)
 @click.option("--out", type=click.Path(path_type=Path), help="Run folder: checkpoints and train.log.")
 @click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True)
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ...")
-@click.option("--steps", default=TrainConfig.steps, show_default=True)
-@click.option("--batch-size", default=TrainConfig.batch_size, show_default=True)
-@click.option("--lr", "learning_rate", default=TrainConfig.learning_rate, show_default=True)
-@click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True)
-@click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True)
-@click.option("--validate-every", default=TrainConfig.validate_every, show_default=True)
-@click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast.")
 @click.option("--width", default=SkeletonModelConfig.width, show_default=True)
 @click.option("--heads", default=SkeletonModelConfig.heads, show_default=True)
 @click.option("--decoder-layers", default=SkeletonModelConfig.decoder_layers, show_default=True)
@@ -45,11 +63,8 @@ def command() -> None:
 @click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
 @click.option("--points", default=SkeletonModelConfig.points, show_default=True,
               help="Surface points the encoder reads (in training and at inference).")
-@click.option("--exclude-prefix", multiple=True,
-              help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
 @click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="Start from this checkpoint's weights and sizes (fresh optimizer and schedule).")
-@click.option("--seed", default=0, show_default=True)
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
              init: Path | None, **train_options) -> None:
@@ -69,26 +84,15 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 
 
 @command.command()
-@click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build).")
+@training_options(batch_size=8)
 @click.option("--out", type=click.Path(path_type=Path), default=Path("runs/skinning"), show_default=True,
               help="Run folder: checkpoints, train.log and the cached priors.")
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ...")
-@click.option("--steps", default=TrainConfig.steps, show_default=True)
-@click.option("--batch-size", default=8, show_default=True)
-@click.option("--lr", "learning_rate", default=TrainConfig.learning_rate, show_default=True)
-@click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True)
-@click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True)
-@click.option("--validate-every", default=TrainConfig.validate_every, show_default=True)
-@click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast.")
 @click.option("--width", default=SkinningModelConfig.width, show_default=True)
 @click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
 @click.option("--points", default=SkinningModelConfig.points, show_default=True,
               help="Context points carrying the noised weights (in training and at inference).")
 @click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
-@click.option("--exclude-prefix", multiple=True,
-              help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs).")
 @click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")
-@click.option("--seed", default=0, show_default=True)
 def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, max_samples: int | None,
          exclude_prefix: tuple[str, ...], workers: int, **train_options) -> None:
     """Train the skinning denoiser on ground-truth skeletons and weights; resumes like `skeleton`."""
