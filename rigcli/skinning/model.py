@@ -82,13 +82,14 @@ class SkinningDenoiser(nn.Module):
         query_prior: torch.Tensor,
     ) -> torch.Tensor:
         """The clean function `(B,M,J)` in [-1, 1] at `queries`; see `encode` and `decode`."""
-        tokens = self.encode(points, noised, prior, joints, parents, mask, t)
+        tokens = self.encode(points, self.shape(points), noised, prior, joints, parents, mask, t)
         return self.decode(tokens, queries, query_prior, mask)
 
-    def encode(self, points, noised, prior, joints, parents, mask, t) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, points, shape, noised, prior, joints, parents, mask, t) -> tuple[torch.Tensor, torch.Tensor]:
         """Latent and joint tokens from the noised function.
 
-        `points` `(B,N,6)` surface points with normals, `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)`
+        `points` `(B,N,6)` surface points with normals, `shape` their `self.shape(points)` tokens
+        (the same at every diffusion level, so a sampler computes them once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)`
         the geodesic prior in [0, 1], `joints` and `parents` `(B,J,3)` each joint's position and its
         parent's (the root's own), `mask` `(B,J)` the slots in use, `t` `(B,)` the diffusion level.
         """
@@ -101,7 +102,6 @@ class SkinningDenoiser(nn.Module):
             + torch.einsum("bnj,bjw->bnw", (noised + 1) / 2, self.value_embedding(joint_tokens))
             + torch.einsum("bnj,bjw->bnw", prior, self.prior_embedding(joint_tokens))
         )
-        shape = self.shape(points)
         latents = self.latents.expand(len(points), -1, -1)
         keys = torch.cat([torch.ones_like(mask[:, :1]).expand(-1, latents.shape[1] + shape.shape[1]), mask], dim=1)
         per_stage = self.config.blocks_per_stage

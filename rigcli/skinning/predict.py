@@ -57,8 +57,9 @@ def sample_weights(
     empty falls back to the prior)."""
     x = torch.randn(prior.shape, generator=generator) * mask[:, None]
     levels = schedule.timesteps(steps)
+    shape = model.shape(points)
     for level, next_level in zip(levels, [*levels[1:], None]):
-        tokens = model.encode(points, x, prior, joints, parents, mask, torch.tensor([level]))
+        tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level]))
         if next_level is not None:
             x = schedule.step(model.decode(tokens, points, prior, mask), level, next_level, x) * mask[:, None]
     clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
