@@ -20,7 +20,7 @@ from conftest import RIGGED, TRAIN, requires_shared
 from rigcli.data.augment import plausible_pose, pose_rig
 from rigcli.data.build import build_dataset
 from rigcli.data.curate import curate
-from rigcli.data.dataset import RigDataset
+from rigcli.data.dataset import RigDataset, is_held_out
 from rigcli.data.stats import histogram
 from rigcli.data.synth.body import body_mesh, shape_weights
 from rigcli.data.synth.draft import SkeletonBuilder
@@ -282,3 +282,13 @@ def test_generated_samples_are_built_with_their_family(tmp_path: Path) -> None:
     assert report["failed"] == {} and report["posed_samples"] == 0
     assert report["samples"] == len(samples) == 2 - sum(report["dropped"].values())
     assert all(sample.category not in ("", "unknown") for sample in samples)
+
+
+def test_validation_holds_out_whole_models_with_their_posed_copies() -> None:
+    names = [f"model_{i}" for i in range(2000)]
+    held = [n for n in names if is_held_out(n, 8)]
+    assert 0.05 < len(held) / len(names) < 0.11
+    for name in names:
+        assert all(is_held_out(f"{name}_pose{k}", 8) == is_held_out(name, 8) for k in (1, 2, 4))
+    # Only a pose suffix ties ids together: other suffixes are models of their own.
+    assert {is_held_out(f"{n}_dae", 8) for n in held} == {True, False}

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import re
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,6 +26,13 @@ def iter_samples(folder: str | os.PathLike) -> Iterator[Sample]:
     """Every sample, one shard in memory at a time."""
     for path in shard_paths(folder):
         yield from read_articulation_npz(path)
+
+
+def is_held_out(uuid: str, percent: int) -> bool:
+    """A stable validation split by source model: a rig and its posed copies (`UUID_poseK`, see
+    build.py) land on the same side, so validation never scores a pose of a mesh trained on."""
+    source = re.sub(r"_pose\d+$", "", uuid)
+    return zlib.crc32(source.encode()) % 100 < percent
 
 
 def load_shards(folder: str | os.PathLike) -> list[Sample]:

@@ -7,14 +7,13 @@ vertical, scale, shift), and become token sequences in the chosen ordering.
 
 from __future__ import annotations
 
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from rigcli.data.dataset import iter_samples
+from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
 from rigcli.errors import SkeletonError
 from rigcli.rig import Skeleton
@@ -33,11 +32,6 @@ class Example:
     points: np.ndarray
     skeleton: Skeleton
     uuid: str
-
-
-def is_validation(example: Example, percent: int) -> bool:
-    """A stable held-out split by id: the same samples are held out in every run."""
-    return zlib.crc32(example.uuid.encode()) % 100 < percent
 
 
 def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton]:
@@ -128,8 +122,8 @@ def train_skeleton(
         Example(s.points, s.rig.skeleton, s.uuid) for s in iter_samples(data)
         if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
     ]
-    held_out = [s for s in samples if is_validation(s, validation_percent)]
-    training = [s for s in samples if not is_validation(s, validation_percent)]
+    held_out = [s for s in samples if is_held_out(s.uuid, validation_percent)]
+    training = [s for s in samples if not is_held_out(s.uuid, validation_percent)]
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
     torch.manual_seed(config.seed)

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.spatial
 import torch
 
-from rigcli.data.dataset import iter_samples
+from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.errors import InputError
 from rigcli.io.npz import Sample
 from rigcli.skinning.diffusion import DDPMSchedule
@@ -73,10 +73,6 @@ def load_examples(data: Path, max_joints: int, exclude: tuple[str, ...], max_sam
         examples = list(pool.map(skin_example, samples, chunksize=8))
     torch.save(examples, cache)
     return examples
-
-
-def is_validation(example: SkinExample, percent: int) -> bool:
-    return zlib.crc32(example.uuid.encode()) % 100 < percent
 
 
 def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -167,16 +163,18 @@ def train_skinning(
     exclude: tuple[str, ...] = (),
     max_samples: int | None = None,
     queries: int = 1024,
-    validation_percent: int = 3,
-    validated: int = 24,
+    validation_percent: int = 8,
+    validated: int = 48,
     workers: int = 2,
 ) -> Path:
     """Train on every shard sample under `data` (but ids starting with an `exclude` prefix); returns
     the last checkpoint. Priors are computed once and cached in `out`."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_examples(data, model_config.max_joints, exclude, max_samples, out / "examples.pt", workers)
-    held_out = [e for e in examples if is_validation(e, validation_percent)][:validated]
-    training = [e for e in examples if not is_validation(e, validation_percent)]
+    # Validation scores `validated` held-out rigs, distinct models before posed copies of them.
+    held_out = sorted((e for e in examples if is_held_out(e.uuid, validation_percent)),
+                      key=lambda e: "_pose" in e.uuid)[:validated]
+    training = [e for e in examples if not is_held_out(e.uuid, validation_percent)]
     schedule = DDPMSchedule()
     torch.manual_seed(config.seed)
     return train(
