@@ -118,7 +118,7 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
     wrapped = DistributedDataParallel(model) if world > 1 else model
     autocast = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16, enabled=config.bf16)
 
-    tokens_seen, clock = 0, time.perf_counter()
+    steps_timed, clock = 0, time.perf_counter()
     for step in range(start, config.steps):
         generator = torch.Generator().manual_seed(config.seed * 1_000_003 + step * world + rank)
         inputs = [t.to(device) for t in batch(generator, config.batch_size)]
@@ -130,13 +130,13 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
         loss.backward()
         norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip)
         optimizer.step()
-        tokens_seen += sum(t.numel() for t in inputs if t.dtype == torch.long)
+        steps_timed += 1
         done = step + 1
         if rank == 0 and (done % 50 == 0 or done == config.steps):
             elapsed = time.perf_counter() - clock
-            log.info("step %d loss %.4f grad %.2f lr %.2e %.0f tokens/s", done, loss.item(), norm,
-                     learning_rate(step, config), tokens_seen / elapsed)
-            tokens_seen, clock = 0, time.perf_counter()
+            log.info("step %d loss %.4f grad %.2f lr %.2e %.1f samples/s", done, loss.item(), norm,
+                     learning_rate(step, config), steps_timed * config.batch_size * world / elapsed)
+            steps_timed, clock = 0, time.perf_counter()
         if rank == 0 and (done % config.checkpoint_every == 0 or done == config.steps):
             save(model, optimizer, model_config, config, done, last)
         if rank == 0 and (done % config.validate_every == 0 or done == config.steps):
