@@ -135,21 +135,37 @@ def masked_mse(model: SkinningDenoiser, inputs: tuple[torch.Tensor, ...]) -> tor
     return (predicted.float() - target).square().sum() / (mask.sum() * target.shape[1]).clamp(min=1)
 
 
+# Noise levels at which validation reports the one-pass error: a denoiser whose error does not fall
+# towards level 0 ignores the noised function it is given, and sampling it is only a regression.
+PROBED_LEVELS = (999, 500, 100, 0)
+
+
 def validation(examples: list[SkinExample], schedule: DDPMSchedule, config: SkinningModelConfig, queries: int):
     """A function scoring a model on held-out examples: L1 (summed over joints, as the paper) of its
-    sampled weights and of the prior alone, at the examples' query points."""
+    sampled weights and of the prior alone, at the examples' query points; and the mean squared
+    error of one pass at each of `PROBED_LEVELS` (in [-1, 1] units) next to the prior's."""
 
     def validate(model: SkinningDenoiser) -> dict[str, float]:
-        model_l1, prior_l1 = [], []
+        model_l1, prior_l1, errors = [], [], {level: [] for level in ("prior", *PROBED_LEVELS)}
         for index, example in enumerate(examples):
             rng = np.random.default_rng(index)
-            (points, query_points), (_, truth), (prior, query_prior), joints, parents, mask = padded(
+            (points, query_points), (weights, truth), (prior, query_prior), joints, parents, mask = padded(
                 [example], rng, config.points, queries, augmented=False)
+            generator = torch.Generator().manual_seed(index)
             predicted = sample_weights(model, schedule, points, prior, joints, parents, mask, query_points,
-                                       query_prior, generator=torch.Generator().manual_seed(index))
+                                       query_prior, generator=generator)
             model_l1.append(float((predicted - truth[0]).abs().sum(dim=1).mean()))
             prior_l1.append(float((query_prior[0] - truth[0]).abs().sum(dim=1).mean()))
-        return {"l1": float(np.mean(model_l1)), "prior_l1": float(np.mean(prior_l1))}
+            target = 2 * truth - 1
+            errors["prior"].append(float((2 * query_prior - 1 - target).square().mean()))
+            for level in PROBED_LEVELS:
+                t = torch.tensor([level])
+                noised = schedule.add_noise(2 * weights - 1, torch.randn(weights.shape, generator=generator), t)
+                with torch.no_grad():
+                    clean = model(points, noised, prior, joints, parents, mask, t, query_points, query_prior)
+                errors[level].append(float((clean - target).square().mean()))
+        return {"l1": float(np.mean(model_l1)), "prior_l1": float(np.mean(prior_l1)),
+                **{f"mse_{level}": float(np.mean(e)) for level, e in errors.items()}}
 
     return validate
 
