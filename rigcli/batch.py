@@ -27,10 +27,6 @@ from rigcli.pipeline import ModelMissing, Rigger
 OK, SKIPPED, FAILED, TIMEOUT = "ok", "skipped", "failed", "timeout"
 STATUSES = (OK, SKIPPED, FAILED, TIMEOUT)
 
-# Output formats by name, as the suffix that picks their writer (`rigcli.export.formats`).
-FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
-
-
 
 @dataclass(frozen=True)
 class Task:

@@ -21,11 +21,12 @@ from rich.table import Table
 from rich.text import Text
 
 from rigcli.batch import (
-    FAILED, FORMATS, OK, SKIPPED, STATUSES, TIMEOUT, Pool, Result, WorkerSettings, plan, succeeded, supervise,
+    FAILED, OK, SKIPPED, STATUSES, TIMEOUT, Pool, Result, WorkerSettings, plan, succeeded, supervise,
     triage, write_report,
 )
 from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
 from rigcli.errors import RigcliError
+from rigcli.export.formats import FORMATS
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
 from rigcli.pipeline import GENERATORS, SKINNINGS, ModelMissing

@@ -14,7 +14,9 @@ from rigcli.io.atomic import check_writable
 from rigcli.io.rignet import write_rignet
 from rigcli.rig import Rig, top_k_weights
 
-SUFFIXES = (".glb", ".gltf", ".fbx", "_rig.txt")
+# Each format by name, as the suffix that picks its writer.
+FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
+SUFFIXES = tuple(FORMATS.values())
 ANIMATED = (".glb", ".gltf")  # the formats that carry the demo clip
 
 
