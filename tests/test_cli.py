@@ -76,7 +76,7 @@ def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
     generated = read_rignet(tmp_path / "out_rig.txt")[0]
     truth = read_rignet(MANNEQUIN_RIG)[0]
     assert len(generated) >= 10
-    # Every true joint has a generated one nearby (within 10% of the mannequin's height).
+    # The typical true joint has a generated one nearby (median within 10% of the mannequin's height).
     height = np.ptp(truth.joints[:, 1])
     nearest = np.linalg.norm(truth.joints[:, None] - generated.joints[None], axis=-1).min(axis=1)
     assert np.median(nearest) < 0.1 * height
