@@ -224,22 +224,14 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Pat
     assert tree(out) == {"a.glb", "z.glb"}
 
 
-@pytest.mark.parametrize(
-    "model, words",
-    [("skeleton_hier.pt", "no skeleton model"), ("skinning.pt", "no skinning model")],
-)
-def test_a_missing_model_exits_2_before_any_work(tmp_path: Path, model: str, words: str) -> None:
-    if (WEIGHTS / model).exists():
-        pytest.skip(f"{model} is installed")
+def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
+    if (WEIGHTS / "skinning.pt").exists():
+        pytest.skip("skinning.pt is installed")
     inputs, skeletons = models(tmp_path, ["a.obj"])
-    options = {
-        "skeleton_hier.pt": ("--ordering", "hier", "--skinning", "prior"),
-        "skinning.pt": ("--skeletons", skeletons, "--skinning", "diffusion"),
-    }[model]
-    result = rig_batch(inputs, "-o", tmp_path / "out", *options)
+    result = rig_batch(inputs, "-o", tmp_path / "out", "--skeletons", skeletons, "--skinning", "diffusion")
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and words in lines[0], result.stderr
+    assert len(lines) == 1 and "no skinning model" in lines[0], result.stderr
     assert not tree(tmp_path / "out")
 
 

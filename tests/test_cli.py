@@ -60,8 +60,10 @@ def test_example_passes_rigcheck(tmp_path: Path) -> None:
     assert_rigcheck_passes(output, tmp_path / "report")
 
 
-def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path) -> None:
-    result = rig(MANNEQUIN, "-o", tmp_path / "out.glb", "--skeleton-only", tmp_path / "out_rig.txt")
+@pytest.mark.parametrize("ordering", ["spatial", "hier"])
+def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering: str) -> None:
+    result = rig(MANNEQUIN, "-o", tmp_path / "out.glb", "--skeleton-only", tmp_path / "out_rig.txt",
+                 "--ordering", ordering)
     assert result.returncode == 0, result.stderr
     skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
     assert len(skeleton) >= 2
