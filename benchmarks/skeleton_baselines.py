@@ -4,7 +4,9 @@
 
 For every NAME.obj + NAME_rig.txt in the folder: the curve skeleton of the voxelized solid
 (`rigcli.skeleton.geometric`) scored against the artist's skeleton by CD-J2J, CD-J2B and CD-B2B (x100
-in the unit cube of the mesh), with joint counts and seconds per model. Literature on ModelsResource,
+in the unit cube of the mesh), with joint counts and seconds per model; and, as the floor any
+skeleton must clear, a chain of `LINE_JOINTS` joints straight up through the mesh's centroid, which
+knows nothing of the shape but its height. Literature on ModelsResource,
 CD-J2J: a geometric heuristic 4.7, Pinocchio 6.85, RigNet 4.14, MagicArticulate 3.34. Tune on
 data/train; data/rigged is the test set.
 """
@@ -24,10 +26,12 @@ from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
+from rigcli.rig import Skeleton
 from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 METRICS = ("cd_j2j", "cd_j2b", "cd_b2b")
+LINE_JOINTS = 15  # about what the shipped transformer places on data/rigged
 
 
 def model_names(folder: Path, limit: int | None) -> list[str]:
@@ -44,8 +48,17 @@ def evaluate(folder: Path, name: str, resolution: int) -> dict:
     start = time.perf_counter()
     predicted = geometric_skeleton(mesh.vertices, mesh.faces, resolution)
     seconds = time.perf_counter() - start
-    metrics = skeleton_metrics(predicted, truth, UnitCube.fit(mesh.vertices))
-    return {"joints": len(predicted), "truth_joints": len(truth), "seconds": seconds, **metrics}
+    cube = UnitCube.fit(mesh.vertices)
+    line = {f"line_{key}": value for key, value in skeleton_metrics(centre_line(mesh.vertices), truth, cube).items()}
+    return {"joints": len(predicted), "truth_joints": len(truth), "seconds": seconds,
+            **skeleton_metrics(predicted, truth, cube), **line}
+
+
+def centre_line(vertices: np.ndarray, count: int = LINE_JOINTS) -> Skeleton:
+    """A chain of `count` joints from the bottom to the top of the mesh (Y up) through its centroid."""
+    joints = np.tile(vertices.mean(axis=0), (count, 1))
+    joints[:, 1] = np.linspace(vertices[:, 1].min(), vertices[:, 1].max(), count)
+    return Skeleton(joints, np.arange(count) - 1, [f"line_{i}" for i in range(count)])
 
 
 def main() -> None:
@@ -57,15 +70,16 @@ def main() -> None:
     args = parser.parse_args()
 
     rows = {name: evaluate(args.data, name, args.resolution) for name in model_names(args.data, args.limit)}
-    columns = ("joints", "truth_joints", "seconds", *METRICS)
+    columns = ("joints", "truth_joints", "seconds", *METRICS, *(f"line_{key}" for key in METRICS))
     mean = {key: float(np.mean([row[key] for row in rows.values()])) for key in columns}
 
-    table = Table(title=f"geometric skeleton baseline (resolution {args.resolution}) on {args.data}")
-    for column in ("model", "J", "GT J", "s", "CD-J2J", "CD-J2B", "CD-B2B"):
+    table = Table(title=f"geometric skeleton baseline (resolution {args.resolution}) and the centre line "
+                        f"({LINE_JOINTS} joints), on {args.data}")
+    for column in ("model", "J", "GT J", "s", "CD-J2J", "CD-J2B", "CD-B2B", "line J2J", "line J2B", "line B2B"):
         table.add_column(column, justify="left" if column == "model" else "right")
     for name, row in [*rows.items(), ("mean", mean)]:
         table.add_row(name, *(f"{row[key]:.0f}" for key in columns[:2]), *(f"{row[key]:.2f}" for key in columns[2:]))
-    Console(width=120).print(table)
+    Console(width=140).print(table)
     if args.json:
         args.json.write_text(json.dumps({"resolution": args.resolution, "models": rows, "mean": mean}, indent=1))
 
