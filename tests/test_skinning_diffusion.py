@@ -102,6 +102,7 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert weights.shape == prior.shape
     assert weights.min() >= 0
     np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
-    assert np.abs(weights - prior).sum(axis=1).mean() > 0.05  # the (scrambled) model did change them
+    # The (scrambled) model did change them, where the prior leaves it more than one joint to weigh.
+    assert np.abs(weights - prior).sum(axis=1).mean() > 0.01
     small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
     assert diffusion_weights(mesh, skeleton, prior, small) is prior

@@ -4,13 +4,15 @@ Following Functional Diffusion (Zhang et al. 2024) as MagicArticulate does: the 
 given as a set of surface points with their values; latent tokens read it one subset at a time
 through cross-attention stages, each followed by self-attention among the latents, one token per
 joint and global shape tokens, with the diffusion time entering every self-attention block through
-adaptive LayerNorm. The clean function is then decoded at any query point, so a large mesh is
-evaluated in chunks of its own vertices rather than resampled.
+adaptive LayerNorm. The clean function is then decoded at any query point, from the latents and
+the noised values at the query's nearest context points, so a large mesh is evaluated in chunks of
+its own vertices rather than resampled.
 
 Joint slots are handled symmetrically: a point's value vector enters as the sum of its weights times
-each joint's embedding, and a (point, joint) output comes from that point's feature and that joint's
-token, so the network cannot tie meaning to a slot's index, and an unused slot (masked) is exactly
-inert. The output is the residual to the geodesic prior, in the [-1, 1] range the diffusion runs in.
+each joint's embedding, and a (point, joint) output comes from that point's feature, that joint's
+token and where the point lies relative to that joint and its bone, so the network cannot tie
+meaning to a slot's index, and an unused slot (masked) is exactly inert. The output is the
+residual to the geodesic prior, in the [-1, 1] range the diffusion runs in.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class SkinningModelConfig:
     pair_width: int = 32  # of each (point, joint) feature the output head reads
     max_joints: int = 64
     points: int = 2048  # context points carrying the noised function, in training and at inference
+    neighbours: int = 8  # context points whose noised values each query reads directly
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -64,7 +67,9 @@ class SkinningDenoiser(nn.Module):
         self.query_read = Block(width, config.heads, cross=True)
         self.point_pair = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, config.pair_width))
         self.joint_pair = nn.Sequential(nn.LayerNorm(width), nn.Linear(width, config.pair_width))
-        self.head = nn.Sequential(nn.Linear(config.pair_width + 1, 64), nn.GELU(), nn.Linear(64, 1))
+        # Read per (point, joint): the pair feature, the prior, the local f_t and the `PAIR_GEOMETRY` numbers.
+        self.head = nn.Sequential(nn.Linear(config.pair_width + 2 + PAIR_GEOMETRY, 64), nn.GELU(),
+                                  nn.Linear(64, 64), nn.GELU(), nn.Linear(64, 1))
         # A zero residual to start with: an untrained model gives the prior, and learns corrections to it.
         nn.init.zeros_(self.head[-1].weight)
         nn.init.zeros_(self.head[-1].bias)
@@ -85,8 +90,9 @@ class SkinningDenoiser(nn.Module):
         tokens = self.encode(points, self.shape(points), noised, prior, joints, parents, mask, t)
         return self.decode(tokens, queries, query_prior, mask)
 
-    def encode(self, points, shape, noised, prior, joints, parents, mask, t) -> tuple[torch.Tensor, torch.Tensor]:
-        """Latent and joint tokens from the noised function.
+    def encode(self, points, shape, noised, prior, joints, parents, mask, t) -> tuple[torch.Tensor, ...]:
+        """Latent and joint tokens from the noised function; with the joints, parents, context points
+        and f_t there, everything `decode` reads.
 
         `points` `(B,N,6)` surface points with normals, `shape` their `self.shape(points)` tokens
         (the same at every diffusion level, so a sampler computes them once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)`
@@ -111,26 +117,63 @@ class SkinningDenoiser(nn.Module):
             for block in self.blocks[stage * per_stage : (stage + 1) * per_stage]:
                 sequence = block(sequence, time, keys)
             latents, joint_tokens = sequence[:, : latents.shape[1]], sequence[:, -joint_tokens.shape[1] :]
-        return latents, joint_tokens
+        return latents, joint_tokens, joints, parents, points[..., :3], noised
 
-    def decode(self, tokens: tuple[torch.Tensor, torch.Tensor], queries: torch.Tensor, query_prior: torch.Tensor,
+    def decode(self, tokens: tuple[torch.Tensor, ...], queries: torch.Tensor, query_prior: torch.Tensor,
                mask: torch.Tensor) -> torch.Tensor:
         """The clean function `(B,M,J)` at `queries` `(B,M,6)` whose prior is `query_prior` `(B,M,J)`."""
-        latents, joint_tokens = tokens
-        feature = self.point_embedding(self.embed_points(queries)) + torch.einsum(
-            "bmj,bjw->bmw", query_prior, self.prior_embedding(joint_tokens)
+        latents, joint_tokens, joints, parents, context_points, noised = tokens
+        valid = mask[:, None].to(queries.dtype)
+        local = local_mean(queries[..., :3], context_points, noised, self.config.neighbours) * valid
+        feature = (
+            self.point_embedding(self.embed_points(queries))
+            + torch.einsum("bmj,bjw->bmw", query_prior, self.prior_embedding(joint_tokens))
+            + torch.einsum("bmj,bjw->bmw", (local + 1) / 2 * valid, self.value_embedding(joint_tokens))
         )
         feature = self.query_read(feature, context=torch.cat([latents, joint_tokens], dim=1),
                                   mask=torch.cat([torch.ones_like(mask[:, :1]).expand(-1, latents.shape[1]), mask], 1))
         pair = self.point_pair(feature)[:, :, None] * self.joint_pair(joint_tokens)[:, None]
-        residual = self.head(torch.cat([pair, query_prior[..., None]], dim=-1))[..., 0]
-        return (2 * query_prior - 1 + residual) * mask[:, None].to(residual.dtype)
+        geometry = pair_geometry(queries[..., :3], joints, parents)
+        residual = self.head(torch.cat([pair, query_prior[..., None], local[..., None], geometry], dim=-1))[..., 0]
+        return (2 * query_prior - 1 + residual) * valid
 
     def embed_xyz(self, xyz: torch.Tensor) -> torch.Tensor:
         return torch.cat([xyz, fourier_features(xyz, self.frequencies)], dim=-1)
 
     def embed_points(self, points: torch.Tensor) -> torch.Tensor:
         return torch.cat([points[..., :3], points[..., 3:6], fourier_features(points[..., :3], self.frequencies)], -1)
+
+
+PAIR_GEOMETRY = 6
+
+
+def local_mean(queries: torch.Tensor, points: torch.Tensor, values: torch.Tensor, count: int) -> torch.Tensor:
+    """`(B,M,J)` mean of `values` `(B,N,J)` over the `count` points `(B,N,3)` nearest each query `(B,M,3)`,
+    a query's own point left out.
+
+    Through the latents alone the denoiser never learned to read f_t (its error was the same for
+    clean and pure-noise input); read here, f_t is one step from the output at low noise, and the
+    mean over neighbours shrinks the noise a query sees by sqrt(count) without copying its own.
+    """
+    distances = torch.cdist(queries, points)
+    distances = distances.masked_fill(distances < 1e-6, math.inf)
+    nearest = distances.topk(count, dim=-1, largest=False).indices  # (B,M,count)
+    batch = torch.arange(len(points), device=points.device)[:, None, None]
+    return values[batch, nearest].mean(dim=2)
+
+
+def pair_geometry(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor) -> torch.Tensor:
+    """`(B,M,J,PAIR_GEOMETRY)`: each point's offset from each joint, its distance to it, and its
+    distance to the bone from that joint to its parent with how far along the bone it projects.
+
+    Artists' weights change across a joint's bones and fall off with distance from them; handing the
+    head these numbers spares it from recovering sharp boundaries out of a low-rank product of tokens.
+    """
+    offset = points[:, :, None] - joints[:, None]  # (B,M,J,3)
+    bone = (parents - joints)[:, None]  # (B,1,J,3); zero for the root, whose parent is itself
+    along = ((offset * bone).sum(-1) / bone.square().sum(-1).clamp(min=1e-8)).clamp(0, 1)
+    to_bone = (offset - along[..., None] * bone).norm(dim=-1)
+    return torch.cat([offset, offset.norm(dim=-1, keepdim=True), to_bone[..., None], along[..., None]], dim=-1)
 
 
 def timestep_features(t: torch.Tensor, width: int) -> torch.Tensor:

@@ -118,7 +118,9 @@ def make_batch(examples: list[SkinExample], schedule: DDPMSchedule, config: Skin
         chosen = [examples[i] for i in rng.integers(0, len(examples), size=size)]
         (points, query_points), (weights, query_weights), (prior, query_prior), joints, parents, mask = padded(
             chosen, rng, config.points, queries, augmented=True)
-        t = torch.randint(0, schedule.steps, (size,), generator=generator)
+        # Levels drawn with density falling as 1/sqrt(t): a third of batches at the lowest tenth, where
+        # copying the noised function is the way to a low loss, so the denoiser learns to read it.
+        t = (schedule.steps * torch.rand(size, generator=generator).square()).long()
         noise = torch.randn(weights.shape, generator=generator)
         noised = schedule.add_noise(2 * weights - 1, noise, t) * mask[:, None]
         target = (2 * query_weights - 1) * mask[:, None]
