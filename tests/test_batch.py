@@ -200,9 +200,15 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Pat
     out, report = tmp_path / "out", tmp_path / "report.json"
     args = (inputs, "-o", out, *given(skeletons), "--workers", 1, "--report", report, "--skip-existing")
 
-    # Its own session, so that the signal goes to its process group as Ctrl-C on a terminal sends it.
-    batch = subprocess.Popen(command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                             start_new_session=True)
+    # Its own session, so that the signal goes to its process group as Ctrl-C on a terminal sends it;
+    # SIGINT handled here, so the batch starts with it at its default even when this test run was
+    # started where SIGINT is ignored (a shell's background job), which a child would inherit.
+    handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        batch = subprocess.Popen(command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                 start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, handler)
     pipe = open_when_read(inputs / "z.glb")  # the one worker is on z.glb, so a.obj is done
     try:
         os.killpg(batch.pid, signal_number)
