@@ -120,11 +120,15 @@ class SkinningDenoiser(nn.Module):
         return latents, joint_tokens, joints, parents, points[..., :3], noised
 
     def decode(self, tokens: tuple[torch.Tensor, ...], queries: torch.Tensor, query_prior: torch.Tensor,
-               mask: torch.Tensor) -> torch.Tensor:
-        """The clean function `(B,M,J)` at `queries` `(B,M,6)` whose prior is `query_prior` `(B,M,J)`."""
+               mask: torch.Tensor, nearest: torch.Tensor | None = None) -> torch.Tensor:
+        """The clean function `(B,M,J)` at `queries` `(B,M,6)` whose prior is `query_prior` `(B,M,J)`;
+        `nearest` is `nearest_points` of the queries among the context points, when already known."""
         latents, joint_tokens, joints, parents, context_points, noised = tokens
+        if nearest is None:
+            nearest = nearest_points(queries[..., :3], context_points, self.config.neighbours)
         valid = mask[:, None].to(queries.dtype)
-        local = local_mean(queries[..., :3], context_points, noised, self.config.neighbours) * valid
+        batch = torch.arange(len(noised), device=noised.device)[:, None, None]
+        local = noised[batch, nearest].mean(dim=2) * valid  # f_t averaged over each query's neighbours
         feature = (
             self.point_embedding(self.embed_points(queries))
             + torch.einsum("bmj,bjw->bmw", query_prior, self.prior_embedding(joint_tokens))
@@ -147,19 +151,17 @@ class SkinningDenoiser(nn.Module):
 PAIR_GEOMETRY = 6
 
 
-def local_mean(queries: torch.Tensor, points: torch.Tensor, values: torch.Tensor, count: int) -> torch.Tensor:
-    """`(B,M,J)` mean of `values` `(B,N,J)` over the `count` points `(B,N,3)` nearest each query `(B,M,3)`,
-    a query's own point left out.
+def nearest_points(queries: torch.Tensor, points: torch.Tensor, count: int) -> torch.Tensor:
+    """`(B,M,count)` indices of the `count` points `(B,N,3)` nearest each query `(B,M,3)`, a query's
+    own point left out: whose f_t `decode` averages for that query.
 
     Through the latents alone the denoiser never learned to read f_t (its error was the same for
-    clean and pure-noise input); read here, f_t is one step from the output at low noise, and the
+    clean and pure-noise input); read there, f_t is one step from the output at low noise, and the
     mean over neighbours shrinks the noise a query sees by sqrt(count) without copying its own.
     """
     distances = torch.cdist(queries, points)
     distances = distances.masked_fill(distances < 1e-6, math.inf)
-    nearest = distances.topk(count, dim=-1, largest=False).indices  # (B,M,count)
-    batch = torch.arange(len(points), device=points.device)[:, None, None]
-    return values[batch, nearest].mean(dim=2)
+    return distances.topk(count, dim=-1, largest=False).indices
 
 
 def pair_geometry(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor) -> torch.Tensor:

@@ -14,7 +14,7 @@ import trimesh
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.diffusion import DDPMSchedule
-from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig, nearest_points
 
 log = logging.getLogger("rigcli")
 
@@ -59,10 +59,12 @@ def sample_weights(
     x = torch.randn(prior.shape, generator=generator) * mask[:, None]
     levels = schedule.timesteps(steps)
     shape = model.shape(points)
+    # Each step decodes at the context points themselves: their neighbours are found once.
+    nearest = nearest_points(points[..., :3], points[..., :3], model.config.neighbours)
     for level, next_level in zip(levels, [*levels[1:], None]):
         tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level]))
         if next_level is not None:
-            x = schedule.step(model.decode(tokens, points, prior, mask), level, next_level, x) * mask[:, None]
+            x = schedule.step(model.decode(tokens, points, prior, mask, nearest), level, next_level, x) * mask[:, None]
     clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
                        zip(queries.split(QUERY_CHUNK, dim=1), query_prior.split(QUERY_CHUNK, dim=1))])
     weights = ((clean + 1) / 2).clamp(0, 1) * (query_prior[0] > 0)
