@@ -102,7 +102,9 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert weights.shape == prior.shape
     assert weights.min() >= 0
     np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
-    # The (scrambled) model did change them, where the prior leaves it more than one joint to weigh.
-    assert np.abs(weights - prior).sum(axis=1).mean() > 0.01
+    # Where the prior names one joint, the model may not add others; elsewhere the (scrambled) model did change them.
+    shared = (prior > 0).sum(axis=1) > 1
+    np.testing.assert_allclose(weights[~shared], prior[~shared], atol=1e-6)
+    assert np.abs(weights - prior)[shared].sum(axis=1).mean() > 0.02
     small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
     assert diffusion_weights(mesh, skeleton, prior, small) is prior
