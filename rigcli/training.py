@@ -35,7 +35,7 @@ class TrainConfig:
     warmup_steps: int = 500
     weight_decay: float = 0.05
     clip: float = 1.0
-    bf16: bool = True
+    bf16: bool | None = None  # bfloat16 autocast; None: where the device computes it natively
     checkpoint_every: int = 500
     validate_every: int = 1000
     seed: int = 0
@@ -116,7 +116,9 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
         start = state["step"]
         log.info("resumed from %s at step %d", last, start)
     wrapped = DistributedDataParallel(model) if world > 1 else model
-    autocast = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16, enabled=config.bf16)
+    bf16 = native_bf16(device) if config.bf16 is None else config.bf16
+    log.info("bf16 autocast %s", "on" if bf16 else "off")
+    autocast = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16, enabled=bf16)
 
     steps_timed, clock = 0, time.perf_counter()
     for step in range(start, config.steps):
@@ -147,6 +149,20 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
     if world > 1:
         dist.barrier()
     return last
+
+
+def native_bf16(device: str) -> bool:
+    """Whether bfloat16 is fast on `device`: a CUDA GPU that supports it, or a CPU with AVX512-BF16 or AMX.
+
+    Elsewhere (AVX2 CPUs) bf16 is emulated, and the skinning denoiser trains five times slower with it.
+    """
+    if torch.device(device).type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
 def save(model: torch.nn.Module, optimizer: torch.optim.Optimizer, model_config: dict,

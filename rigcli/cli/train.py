@@ -33,7 +33,8 @@ def training_options(batch_size: int) -> Callable[[Callable], Callable]:
         click.option("--warmup", "warmup_steps", default=TrainConfig.warmup_steps, show_default=True),
         click.option("--checkpoint-every", default=TrainConfig.checkpoint_every, show_default=True),
         click.option("--validate-every", default=TrainConfig.validate_every, show_default=True),
-        click.option("--bf16/--no-bf16", default=True, show_default=True, help="bfloat16 autocast."),
+        click.option("--bf16/--no-bf16", default=None,
+                     help="bfloat16 autocast [default: on where the device computes it natively]."),
         click.option("--exclude-prefix", multiple=True,
                      help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs)."),
         click.option("--seed", default=0, show_default=True),
@@ -91,16 +92,18 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 @click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
 @click.option("--points", default=SkinningModelConfig.points, show_default=True,
               help="Context points carrying the noised weights (in training and at inference).")
+@click.option("--queries", default=1024, show_default=True,
+              help="Points per sample where the clean weights are supervised.")
 @click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
 @click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")
-def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, max_samples: int | None,
-         exclude_prefix: tuple[str, ...], workers: int, **train_options) -> None:
+def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, queries: int,
+         max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, **train_options) -> None:
     """Train the skinning denoiser on ground-truth skeletons and weights; resumes like `skeleton`."""
     from rigcli.skinning.train import train_skinning
 
     model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
     train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
-                   max_samples=max_samples, workers=workers)
+                   max_samples=max_samples, queries=queries, workers=workers)
 
 
 @command.command()
