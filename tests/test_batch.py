@@ -40,8 +40,8 @@ def command(*args: str | Path) -> list[str]:
     return [sys.executable, "-m", "rigcli.cli.batch", *map(str, args)]
 
 
-def rig_batch(*args: str | Path) -> subprocess.CompletedProcess:
-    return subprocess.run(command(*args), capture_output=True, text=True, timeout=180)
+def rig_batch(*args: str | Path, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(command(*args), capture_output=True, text=True, timeout=180, cwd=cwd)
 
 
 def models(root: Path, names: list[str]) -> tuple[Path, Path]:
@@ -231,13 +231,16 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Pat
 
 
 def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
-    if (WEIGHTS / "skinning.pt").exists():
-        pytest.skip("skinning.pt is installed")
+    # A checkout whose weights/ folder is empty: the package copied beside one, run from there.
+    checkout = tmp_path / "checkout"
+    shutil.copytree(WEIGHTS.parent / "rigcli", checkout / "rigcli", ignore=shutil.ignore_patterns("__pycache__"))
+    (checkout / "weights").mkdir()
     inputs, skeletons = models(tmp_path, ["a.obj"])
-    result = rig_batch(inputs, "-o", tmp_path / "out", "--skeletons", skeletons, "--skinning", "diffusion")
+    result = rig_batch(inputs, "-o", tmp_path / "out", "--skeletons", skeletons, "--skinning", "diffusion",
+                       cwd=checkout)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no skinning model" in lines[0], result.stderr
+    assert len(lines) == 1 and "no skinning model" in lines[0] and str(checkout) in lines[0], result.stderr
     assert not tree(tmp_path / "out")
 
 

@@ -27,6 +27,13 @@ QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex mes
 # joints (on 19 held-out artist models, precision 42% without the second rule, 70% with it).
 INFLUENCE_FLOOR = 0.1
 
+# Sampled functions averaged per mesh, and the power their mean is raised to before rows are
+# normalized. One DDIM sample carries its draw's noise into every vertex; the mean of a few
+# estimates the expected weights instead, but blurs their boundaries, which the power sharpens again.
+# Chosen on 19 held-out artist models of data/train (see weights/README.md).
+SAMPLES = 4
+SHARPNESS = 2.0
+
 
 def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
     """The denoiser from a checkpoint (its config inside; optimizer state ignored)."""
@@ -50,24 +57,28 @@ def sample_weights(
     queries: torch.Tensor,
     query_prior: torch.Tensor,
     steps: int = 25,
+    samples: int = SAMPLES,
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
-    """`(M,J)` weights at one shape's `queries` (batch of one): DDIM from noise on the context
-    `points`, then the clean function decoded at the queries a chunk at a time; non-negative, rows
-    summing to 1, among the joints the prior weights, without influences under `INFLUENCE_FLOOR` of
-    the strongest (a row the model leaves empty falls back to the prior)."""
-    x = torch.randn(prior.shape, generator=generator) * mask[:, None]
-    levels = schedule.timesteps(steps)
+    """`(M,J)` weights at one shape's `queries` (batch of one): the mean of `samples` clean functions,
+    each by DDIM from noise on the context `points` and decoded at the queries a chunk at a time;
+    raised to `SHARPNESS`, kept among the joints the prior weights and above `INFLUENCE_FLOOR` of the
+    strongest (a row left empty falls back to the prior), non-negative, rows summing to 1."""
     shape = model.shape(points)
     # Each step decodes at the context points themselves: their neighbours are found once.
     nearest = nearest_points(points[..., :3], points[..., :3], model.config.neighbours)
-    for level, next_level in zip(levels, [*levels[1:], None]):
-        tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level]))
-        if next_level is not None:
-            x = schedule.step(model.decode(tokens, points, prior, mask, nearest), level, next_level, x) * mask[:, None]
-    clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
-                       zip(queries.split(QUERY_CHUNK, dim=1), query_prior.split(QUERY_CHUNK, dim=1))])
-    weights = ((clean + 1) / 2).clamp(0, 1) * (query_prior[0] > 0)
+    levels = schedule.timesteps(steps)
+    mean = 0
+    for _ in range(samples):
+        x = torch.randn(prior.shape, generator=generator) * mask[:, None]
+        for level, next_level in zip(levels, [*levels[1:], None]):
+            tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level]))
+            if next_level is not None:
+                x = schedule.step(model.decode(tokens, points, prior, mask, nearest), level, next_level, x) * mask[:, None]
+        clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
+                           zip(queries.split(QUERY_CHUNK, dim=1), query_prior.split(QUERY_CHUNK, dim=1))])
+        mean = mean + ((clean + 1) / 2).clamp(0, 1) / samples
+    weights = mean**SHARPNESS * (query_prior[0] > 0)
     weights[weights < INFLUENCE_FLOOR * weights.max(dim=1, keepdim=True).values] = 0
     empty = weights.sum(dim=1) < 1e-6
     weights[empty] = query_prior[0][empty]
