@@ -17,6 +17,7 @@ from rigcli.io.atomic import atomic_output
 from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
+from rigcli.skinning.train import QUERIES
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -92,7 +93,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 @click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
 @click.option("--points", default=SkinningModelConfig.points, show_default=True,
               help="Context points carrying the noised weights (in training and at inference).")
-@click.option("--queries", default=1024, show_default=True,
+@click.option("--queries", default=QUERIES, show_default=True,
               help="Points per sample where the clean weights are supervised.")
 @click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
 @click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")

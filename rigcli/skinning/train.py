@@ -30,6 +30,7 @@ from rigcli.training import TrainConfig, train
 log = logging.getLogger("rigcli")
 
 STORED_POINTS = 4096  # per example: context and query points are drawn from these
+QUERIES = 1024  # per example in a batch: where the clean weights are supervised
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,7 @@ def train_skinning(
     device: str = "cpu",
     exclude: tuple[str, ...] = (),
     max_samples: int | None = None,
-    queries: int = 1024,
+    queries: int = QUERIES,
     validation_percent: int = 8,
     validated: int = 48,
     workers: int = 2,
