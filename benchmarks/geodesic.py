@@ -2,7 +2,7 @@
 
 Two shapes with a chain of 50 joints: a tube bent into a U (limb-like, few voxels) and a ball with the
 chain coiled deep inside (the worst case: every voxel is solid and far from the bones). The baseline
-is the same falloff over straight-line distance to the joints, timed in the same process. Peak memory
+is the same heat blending over straight-line distance to the joints, timed in the same process. Peak memory
 is what numpy and scipy allocate through Python's allocator (tracemalloc), per call.
 """
 
@@ -13,6 +13,7 @@ import numpy as np
 import scipy.spatial
 import trimesh
 
+from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skinning.geodesic import geodesic_prior, weights_from_distances
 
@@ -50,8 +51,10 @@ def chain(joints: np.ndarray) -> Skeleton:
     return Skeleton(joints, np.arange(len(joints)) - 1, [f"joint{i}" for i in range(len(joints))])
 
 
-def euclidean_prior(vertices: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    return weights_from_distances(scipy.spatial.distance.cdist(vertices, skeleton.joints))
+def euclidean_prior(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    cube = UnitCube.fit(vertices)
+    distances = scipy.spatial.distance.cdist(cube.apply(vertices), cube.apply(skeleton.joints))
+    return weights_from_distances(vertices, faces, distances)
 
 
 def measured(function, *args) -> tuple[float, float]:
@@ -76,7 +79,7 @@ def main() -> None:
         for count in VERTEX_COUNTS:
             vertices, faces, skeleton = shape(count)
             geodesic_time, geodesic_peak = measured(geodesic_prior, vertices, faces, skeleton)
-            euclidean_time, euclidean_peak = measured(euclidean_prior, vertices, skeleton)
+            euclidean_time, euclidean_peak = measured(euclidean_prior, vertices, faces, skeleton)
             print(
                 f"{name:>6} {len(vertices):>9} {geodesic_time:>11.3f} {geodesic_peak:>9.1f}"
                 f" {euclidean_time:>12.4f} {euclidean_peak:>9.1f} {geodesic_time / euclidean_time:>6.0f}"

@@ -58,7 +58,7 @@ def straight_line_prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
     cube = UnitCube.fit(mesh.vertices)
     unit = cube.apply_skeleton(skeleton)
     distances = segment_distances(cube.apply(mesh.vertices), *owned_segments(unit.joints, unit.parents))
-    return weights_from_distances(distances)
+    return weights_from_distances(mesh.vertices, mesh.faces, distances)
 
 
 def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:

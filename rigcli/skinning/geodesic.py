@@ -1,8 +1,9 @@
 """Volumetric geodesic distances from vertices to bones, and the skinning prior built on them.
 
-After Geodesic Voxel Binding (Dionne and de Lasa 2013): voxelize the solid, walk the 26-neighbour
-voxel graph outwards from every bone, and weight each vertex by an exponential falloff of its distances.
-Walking inside the solid is what keeps a finger from being pulled by the finger next to it.
+After Geodesic Voxel Binding (Dionne and de Lasa 2013): voxelize the solid and walk the 26-neighbour
+voxel graph outwards from every bone. Walking inside the solid is what keeps a finger from being
+pulled by the finger next to it. Each vertex is bound to its nearest bone that way, and the bindings
+are blended over the surface by a heat equilibrium, as in bone heat (Baran and Popovic 2007).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.ndimage
 import scipy.sparse
+import scipy.sparse.linalg
 import scipy.spatial
 from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
 
@@ -28,12 +30,17 @@ SLACK = 2.0
 # How far a leaf joint's bone reaches past it, as a fraction of its parent's bone.
 LEAF_EXTENSION = 0.5
 
-# Resolution and falloff measured best on the training set (precision, recall and L1 against artists'
-# weights). The falloff is in the unit cube's units: weights halve every 0.3% of the model's size
-# beyond the nearest bone, so blends stay about as narrow as artists paint them.
+# Measured best on the 199 artist rigs of data/train (precision, recall, L1 and deformation against
+# artists' weights; see weights/README.md). `HEAT` is how firmly a vertex holds to its nearest bone
+# against the blending over the surface, per unit of (vertex area / squared distance to that bone):
+# bone heat's 1 blends wider than artists paint.
 RESOLUTION = 64
-FALLOFF = 0.004
+HEAT = 3.0
 THRESHOLD = 0.05
+# Bones whose distances differ by less than this (in the unit cube) share a vertex's binding.
+TIE = 1e-3
+# No vertex is nearer its bone than this in the heat equation, which divides by the distance squared.
+NEAREST = 1e-3
 
 
 def volumetric_geodesic_distances(
@@ -84,28 +91,73 @@ def geodesic_prior(
     faces: np.ndarray,
     skeleton: Skeleton,
     resolution: int = RESOLUTION,
-    falloff: float = FALLOFF,
+    heat: float = HEAT,
     threshold: float = THRESHOLD,
 ) -> np.ndarray:
     """`(V,J)` float32 skinning weights from volumetric geodesic distances; see `weights_from_distances`."""
-    # Joints further than this beyond the nearest fall under `threshold`: skip their far paths.
-    margin = falloff * np.log(1 / threshold)
-    distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin)
-    return weights_from_distances(distances, falloff, threshold)
+    # Only the nearest bones bind a vertex: paths further than a tie beyond it are not followed.
+    distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin=TIE)
+    return weights_from_distances(vertices, faces, distances, heat, threshold)
 
 
 def weights_from_distances(
-    distances: np.ndarray, falloff: float = FALLOFF, threshold: float = THRESHOLD
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    distances: np.ndarray,
+    heat: float = HEAT,
+    threshold: float = THRESHOLD,
 ) -> np.ndarray:
-    """`(V,J)` float32 weights decaying as `exp(-distance / falloff)`, rows summing to 1.
+    """`(V,J)` float32 weights: each vertex bound to its nearest joint by `distances` `(V,J)` (in
+    units of the mesh's longest side; ties shared), blended over the surface by the heat equilibrium
+    `(L + H) w = H p`, rows summing to 1.
 
-    Influences below `threshold` of a vertex's strongest are dropped, because artists' weights are
-    sparse and a long tail of tiny influences only costs precision.
+    `L` is the cotangent Laplacian, `p` the bindings, and `H` each vertex's area times `heat` over its
+    squared distance: a vertex near its bone keeps its binding, one far from every bone (the middle of
+    a thick body, the skin around a joint) takes the blend of its neighbours'. Vertices at the same
+    place are welded first, so seams in the UVs are not seams in the weights. Influences below
+    `threshold` of a vertex's strongest are dropped, because artists' weights are sparse.
     """
-    # Relative to the nearest joint, so the strongest weight is exactly 1 and nothing underflows.
-    weights = np.exp(-(distances - distances.min(axis=1, keepdims=True)) / falloff)
-    weights[weights < threshold] = 0.0
-    return (weights / weights.sum(axis=1, keepdims=True)).astype(np.float32)
+    points = UnitCube.fit(vertices).apply(vertices)
+    welded, vertex_of = np.unique(np.round(points, 6), axis=0, return_inverse=True)
+    vertex_of = vertex_of.ravel()
+    nearest = np.full((len(welded), distances.shape[1]), np.inf)
+    np.minimum.at(nearest, vertex_of, distances)
+    closest = nearest.min(axis=1, keepdims=True)
+    bindings = (nearest <= closest + TIE).astype(np.float64)
+    shared = bindings.sum(axis=1, keepdims=True)
+    laplacian, areas = cotangent_laplacian(welded, vertex_of[faces])
+    hold = heat * shared[:, 0] * areas / np.maximum(closest[:, 0], NEAREST) ** 2
+    # A vertex in no triangle has no area: it keeps its binding alone.
+    hold = np.where(areas > 0, hold, 1.0)
+    system = (laplacian + scipy.sparse.diags(hold)).tocsc()
+    # The system is strictly diagonally dominant, so it factorizes without pivoting, in an ordering
+    # for symmetric matrices (a third of the time of the default on 100k vertices).
+    factors = scipy.sparse.linalg.splu(system, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0,
+                                       options={"SymmetricMode": True})
+    weights = np.clip(factors.solve(hold[:, None] * bindings / shared), 0, None)
+    weights[weights < threshold * weights.max(axis=1, keepdims=True)] = 0.0
+    return (weights / weights.sum(axis=1, keepdims=True))[vertex_of].astype(np.float32)
+
+
+def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
+    """The `(V,V)` cotangent Laplacian (half the cotangents of the angles opposite each edge, negative
+    ones taken as 0 so the heat equation keeps its weights in [0, 1]) and each vertex's third of the
+    area of its triangles."""
+    rows, cols, cotangents = [], [], []
+    for corner in range(3):
+        at, left, right = faces[:, corner], faces[:, (corner + 1) % 3], faces[:, (corner + 2) % 3]
+        u, v = vertices[left] - vertices[at], vertices[right] - vertices[at]
+        twice_area = np.linalg.norm(np.cross(u, v), axis=1)
+        # A triangle without area (welded corners, collinear ones) joins nothing.
+        cotangent = np.where(twice_area > 1e-12, (u * v).sum(axis=1) / np.maximum(twice_area, 1e-12), 0.0)
+        rows.append(left)
+        cols.append(right)
+        cotangents.append(np.maximum(cotangent, 0) / 2)
+    edges = symmetric(np.concatenate(rows), np.concatenate(cols), np.concatenate(cotangents), len(vertices))
+    laplacian = scipy.sparse.diags(np.asarray(edges.sum(axis=1)).ravel()) - edges
+    area = np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
+                                   vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1) / 2
+    return laplacian.tocsr(), np.bincount(faces.ravel(), np.repeat(area / 3, 3), minlength=len(vertices))
 
 
 def voxel_graph(cells: np.ndarray, index: np.ndarray, pitch: float) -> scipy.sparse.csr_matrix:
