@@ -14,7 +14,7 @@ from rigcli.io.rignet import read_rignet
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.geodesic import geodesic_prior
 from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
-from rigcli.skinning.predict import diffusion_weights
+from rigcli.skinning.predict import candidate_joints, diffusion_weights
 from rigcli.skinning.train import make_batch, masked_mse, skin_example, validation
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -94,6 +94,18 @@ def test_tiny_model_overfits_one_rig() -> None:
     assert scores["l1"] < 0.85 * scores["prior_l1"], scores
 
 
+def test_candidates_are_the_prior_joints_with_their_parents_and_children() -> None:
+    # A chain 0-1-2-3 with a branch 4 off joint 1; joints past the skeleton's 5 are padding.
+    parents = np.array([-1, 0, 1, 2, 1])
+    prior = torch.zeros(3, 7)
+    prior[0, 2] = 1  # mid-chain: its parent and its child
+    prior[1, 0] = 1  # the root: its child
+    prior[2, [3, 4]] = 0.5  # a leaf and the branch: their parents
+    expected = torch.zeros(3, 7, dtype=torch.bool)
+    expected[0, [1, 2, 3]] = expected[1, [0, 1]] = expected[2, [1, 2, 3, 4]] = True
+    assert torch.equal(candidate_joints(prior, parents), expected)
+
+
 def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() -> None:
     mesh = load_mesh(EXAMPLES / "mannequin.obj")
     skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
@@ -102,9 +114,9 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert weights.shape == prior.shape
     assert weights.min() >= 0
     np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
-    # Where the prior names one joint, the model may not add others; elsewhere the (scrambled) model did change them.
-    shared = (prior > 0).sum(axis=1) > 1
-    np.testing.assert_allclose(weights[~shared], prior[~shared], atol=1e-6)
-    assert np.abs(weights - prior)[shared].sum(axis=1).mean() > 0.02
+    # The (scrambled) model moves weight to the prior's joints' parents and children, but no further.
+    allowed = candidate_joints(torch.tensor(prior), skeleton.parents).numpy()
+    assert (weights[~allowed] == 0).all()
+    assert np.abs(weights - prior).sum(axis=1).mean() > 0.02
     small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
     assert diffusion_weights(mesh, skeleton, prior, small) is prior

@@ -22,9 +22,9 @@ WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "skinning.pt"
 
 QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex meshes
 
-# Influences under this share of a vertex's strongest are dropped, and so are joints the prior gives
-# no weight: the model's small errors around "no influence" would otherwise add up over dozens of
-# joints (on 19 held-out artist models, precision 42% without the second rule, 70% with it).
+# Influences under this share of a vertex's strongest are dropped, and so are joints outside
+# `candidate_joints`: the model's small errors around "no influence" would otherwise add up over
+# dozens of joints (on 19 held-out artist models, precision 42% without the second rule, 70% with it).
 INFLUENCE_FLOOR = 0.1
 
 # Sampled functions averaged per mesh, and the power their mean is raised to before rows are
@@ -32,7 +32,22 @@ INFLUENCE_FLOOR = 0.1
 # estimates the expected weights instead, but blurs their boundaries, which the power sharpens again.
 # Chosen on 19 held-out artist models of data/train (see weights/README.md).
 SAMPLES = 4
-SHARPNESS = 2.0
+SHARPNESS = 3.0
+
+
+def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
+    """`(M,J)` bool: the joints the prior `(M,J)` weights at each point, with their parents and
+    children (`parents` covers the first joints; later, padded, slots get none).
+
+    The prior's own joints hold only 77% of the artists' weight on data/train, and the prior puts the
+    boundary between a bone and the next at the joint, where artists of different sources put it
+    earlier or later. So the model may move weight one joint up or down the chain (93% of the
+    artists' weight lies there), but no further.
+    """
+    adjacent = torch.eye(prior.shape[-1])
+    child = np.flatnonzero(parents >= 0)
+    adjacent[child, parents[child]] = adjacent[parents[child], child] = 1
+    return (prior > 0).float() @ adjacent > 0
 
 
 def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
@@ -56,14 +71,16 @@ def sample_weights(
     mask: torch.Tensor,
     queries: torch.Tensor,
     query_prior: torch.Tensor,
+    support: torch.Tensor,
     steps: int = 25,
     samples: int = SAMPLES,
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
     """`(M,J)` weights at one shape's `queries` (batch of one): the mean of `samples` clean functions,
     each by DDIM from noise on the context `points` and decoded at the queries a chunk at a time;
-    raised to `SHARPNESS`, kept among the joints the prior weights and above `INFLUENCE_FLOOR` of the
-    strongest (a row left empty falls back to the prior), non-negative, rows summing to 1."""
+    raised to `SHARPNESS`, kept among each query's `support` `(M,J)` (see `candidate_joints`) and
+    above `INFLUENCE_FLOOR` of the strongest (a row left empty falls back to the prior),
+    non-negative, rows summing to 1."""
     shape = model.shape(points)
     # Each step decodes at the context points themselves: their neighbours are found once.
     nearest = nearest_points(points[..., :3], points[..., :3], model.config.neighbours)
@@ -78,7 +95,7 @@ def sample_weights(
         clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
                            zip(queries.split(QUERY_CHUNK, dim=1), query_prior.split(QUERY_CHUNK, dim=1))])
         mean = mean + ((clean + 1) / 2).clamp(0, 1) / samples
-    weights = mean**SHARPNESS * (query_prior[0] > 0)
+    weights = mean**SHARPNESS * support
     weights[weights < INFLUENCE_FLOOR * weights.max(dim=1, keepdim=True).values] = 0
     empty = weights.sum(dim=1) < 1e-6
     weights[empty] = query_prior[0][empty]
@@ -104,8 +121,10 @@ def diffusion_weights(
     joints = cube.apply(skeleton.joints)
     parents = joints[np.maximum(skeleton.parents, 0)]  # the root stands for its own parent
     mask = torch.ones(1, len(skeleton), dtype=torch.bool)
+    query_prior = batch_of_one(prior)
     weights = sample_weights(model, DDPMSchedule(), *map(batch_of_one, (points, prior[nearest], joints, parents)),
-                             mask, batch_of_one(queries), batch_of_one(prior), generator=torch.Generator().manual_seed(seed))
+                             mask, batch_of_one(queries), query_prior, candidate_joints(query_prior[0], skeleton.parents),
+                             generator=torch.Generator().manual_seed(seed))
     return weights.numpy()
 
 

@@ -24,7 +24,7 @@ from rigcli.io.npz import Sample
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.geodesic import geodesic_prior
 from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
-from rigcli.skinning.predict import sample_weights
+from rigcli.skinning.predict import candidate_joints, sample_weights
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -156,7 +156,8 @@ def validation(examples: list[SkinExample], schedule: DDPMSchedule, config: Skin
                 [example], rng, config.points, queries, augmented=False)
             generator = torch.Generator().manual_seed(index)
             predicted = sample_weights(model, schedule, points, prior, joints, parents, mask, query_points,
-                                       query_prior, generator=generator)
+                                       query_prior, candidate_joints(query_prior[0], example.parents),
+                                       generator=generator)
             model_l1.append(float((predicted - truth[0]).abs().sum(dim=1).mean()))
             prior_l1.append(float((query_prior[0] - truth[0]).abs().sum(dim=1).mean()))
             target = 2 * truth - 1
