@@ -143,11 +143,12 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[scipy.
     """The `(V,V)` cotangent Laplacian (half the cotangents of the angles opposite each edge, negative
     ones taken as 0 so the heat equation keeps its weights in [0, 1]) and each vertex's third of the
     area of its triangles."""
+    corners = vertices[faces]
+    twice_area = np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
     rows, cols, cotangents = [], [], []
     for corner in range(3):
         at, left, right = faces[:, corner], faces[:, (corner + 1) % 3], faces[:, (corner + 2) % 3]
         u, v = vertices[left] - vertices[at], vertices[right] - vertices[at]
-        twice_area = np.linalg.norm(np.cross(u, v), axis=1)
         # A triangle without area (welded corners, collinear ones) joins nothing.
         cotangent = np.where(twice_area > 1e-12, (u * v).sum(axis=1) / np.maximum(twice_area, 1e-12), 0.0)
         rows.append(left)
@@ -155,9 +156,7 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[scipy.
         cotangents.append(np.maximum(cotangent, 0) / 2)
     edges = symmetric(np.concatenate(rows), np.concatenate(cols), np.concatenate(cotangents), len(vertices))
     laplacian = scipy.sparse.diags(np.asarray(edges.sum(axis=1)).ravel()) - edges
-    area = np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                                   vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1) / 2
-    return laplacian.tocsr(), np.bincount(faces.ravel(), np.repeat(area / 3, 3), minlength=len(vertices))
+    return laplacian.tocsr(), np.bincount(faces.ravel(), np.repeat(twice_area / 6, 3), minlength=len(vertices))
 
 
 def voxel_graph(cells: np.ndarray, index: np.ndarray, pitch: float) -> scipy.sparse.csr_matrix:
