@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton
+from rigcli.skinning.parts import weld
 
 # Half of the 26 neighbour offsets; the graph adds each edge in both directions.
 NEIGHBOURS = np.array(
@@ -117,9 +118,7 @@ def weights_from_distances(
     place are welded first, so seams in the UVs are not seams in the weights. Influences below
     `threshold` of a vertex's strongest are dropped, because artists' weights are sparse.
     """
-    points = UnitCube.fit(vertices).apply(vertices)
-    welded, vertex_of = np.unique(np.round(points, 6), axis=0, return_inverse=True)
-    vertex_of = vertex_of.ravel()
+    welded, vertex_of = weld(vertices)
     nearest = np.full((len(welded), distances.shape[1]), np.inf)
     np.minimum.at(nearest, vertex_of, distances)
     closest = nearest.min(axis=1, keepdims=True)
