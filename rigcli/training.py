@@ -74,14 +74,18 @@ def train(
     out: Path,
     device: str = "cpu",
     objective: Callable[[torch.nn.Module, tuple], torch.Tensor] = own_loss,
+    init: Path | None = None,
 ) -> Path:
     """Train `model` to minimize `objective(model, batch)` and return the final checkpoint path.
 
     `batch(generator, size)` draws one training batch; `validate(model)` returns metrics. Resumes
-    from `out/last.pt` when it exists. Checkpoints hold the model config, so a model can be
+    from `out/last.pt` when it exists; otherwise starts from `init`'s weights when given (a fresh
+    optimizer and schedule: fine-tuning). Checkpoints hold the model config, so a model can be
     rebuilt from the file alone.
     """
     out.mkdir(parents=True, exist_ok=True)
+    if init is not None and not (out / "last.pt").exists():
+        model.load_state_dict(torch.load(init, map_location="cpu", weights_only=False)["model"])
     with log_file(out / "train.log"):
         return train_steps(model, model_config, batch, validate, config, out, device, objective)
 

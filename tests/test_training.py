@@ -62,3 +62,16 @@ def test_killed_then_resumed_run_matches_an_uninterrupted_one(tmp_path: Path) ->
     assert loss < 0.05
     state = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)
     assert state["step"] == 100 and state["model_config"] == {"kind": "test"}
+
+
+def test_fine_tuning_starts_from_the_init_weights_and_a_resume_ignores_them(tmp_path: Path) -> None:
+    trained = train_run(tmp_path / "first")
+    zero_steps = TrainConfig(**{**CONFIG.__dict__, "steps": 0})
+    fresh = Regression()
+    train(fresh, {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "tuned",
+          init=tmp_path / "first" / "last.pt")
+    assert all(torch.equal(a, b) for a, b in zip(trained.parameters(), fresh.parameters()))
+    # A run folder with its own checkpoint resumes from it; `init` (here a file that is not there) is not read.
+    resumed = Regression()
+    train(resumed, {"kind": "test"}, batch, lambda m: {}, CONFIG, tmp_path / "first", init=tmp_path / "missing.pt")
+    assert all(torch.equal(a, b) for a, b in zip(trained.parameters(), resumed.parameters()))

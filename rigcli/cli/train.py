@@ -39,6 +39,8 @@ def training_options(batch_size: int) -> Callable[[Callable], Callable]:
         click.option("--exclude-prefix", multiple=True,
                      help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs)."),
         click.option("--seed", default=0, show_default=True),
+        click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                     help="Start from this checkpoint's weights and sizes (fresh optimizer and schedule)."),
     ]
 
     def decorate(command: Callable) -> Callable:
@@ -65,8 +67,6 @@ def command() -> None:
 @click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
 @click.option("--points", default=SkeletonModelConfig.points, show_default=True,
               help="Surface points the encoder reads (in training and at inference).")
-@click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="Start from this checkpoint's weights and sizes (fresh optimizer and schedule).")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
              init: Path | None, **train_options) -> None:
@@ -74,8 +74,8 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
     if init is not None:
-        sizes = dict(torch.load(init, map_location="cpu", weights_only=False)["model_config"])
-        sizes.pop("kind"), sizes.pop("ordering")
+        sizes = checkpoint_sizes(init)
+        sizes.pop("ordering")
         model_config = SkeletonModelConfig(**sizes)
     else:
         model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
@@ -98,13 +98,24 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 @click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
 @click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")
 def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, queries: int,
-         max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, **train_options) -> None:
+         max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, init: Path | None,
+         **train_options) -> None:
     """Train the skinning denoiser on ground-truth skeletons and weights; resumes like `skeleton`."""
     from rigcli.skinning.train import train_skinning
 
-    model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
+    if init is not None:
+        model_config = SkinningModelConfig(**checkpoint_sizes(init))
+    else:
+        model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
     train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
-                   max_samples=max_samples, queries=queries, workers=workers)
+                   max_samples=max_samples, queries=queries, workers=workers, init=init)
+
+
+def checkpoint_sizes(checkpoint: Path) -> dict:
+    """The model config a checkpoint was trained with, less its `kind`."""
+    sizes = dict(torch.load(checkpoint, map_location="cpu", weights_only=False)["model_config"])
+    sizes.pop("kind")
+    return sizes
 
 
 @command.command()

@@ -127,15 +127,13 @@ def train_skeleton(
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
     torch.manual_seed(config.seed)
-    model = SkeletonTransformer(model_config)
-    if init is not None:
-        model.load_state_dict(torch.load(init, map_location="cpu", weights_only=False)["model"])
     return train(
-        model,
+        SkeletonTransformer(model_config),
         {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
         make_batch(training, ordering, model_config.points, augmented=True),
         validation(held_out, ordering, model_config.points, generated),
         config,
         out,
         device,
+        init=init,
     )
