@@ -13,7 +13,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.geodesic import geodesic_prior
-from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
 from rigcli.skinning.predict import candidate_joints, diffusion_weights
 from rigcli.skinning.train import make_batch, masked_mse, skin_example, validation
 
@@ -51,7 +51,7 @@ def scrambled(config: SkinningModelConfig) -> SkinningDenoiser:
 def test_unused_joint_slots_change_nothing() -> None:
     model = scrambled(TINY)
     rng = np.random.default_rng(1)
-    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, 6)), dtype=torch.float32) for n in (64, 40))
+    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, POINT_COLUMNS)), dtype=torch.float32) for n in (64, 40))
     joints = torch.tensor(rng.uniform(-0.4, 0.4, (1, 5, 3)), dtype=torch.float32)
     prior = torch.softmax(torch.randn(1, 64, 5), -1)
     query_prior = torch.softmax(torch.randn(1, 40, 5), -1)
@@ -120,3 +120,25 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert np.abs(weights - prior).sum(axis=1).mean() > 0.02
     small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
     assert diffusion_weights(mesh, skeleton, prior, small) is prior
+
+
+def test_part_features_reach_the_output_but_not_before_training() -> None:
+    rng = np.random.default_rng(2)
+    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, POINT_COLUMNS)), dtype=torch.float32) for n in (64, 40))
+    joints = torch.tensor(rng.uniform(-0.4, 0.4, (1, 3, 3)), dtype=torch.float32)
+    prior, query_prior = torch.softmax(torch.randn(1, 64, 3), -1), torch.softmax(torch.randn(1, 40, 3), -1)
+    mask = torch.ones(1, 3, dtype=torch.bool)
+
+    def outputs(model: SkinningDenoiser, parts: float) -> torch.Tensor:
+        with torch.no_grad():
+            return model(points.index_fill(2, torch.tensor([6, 7]), parts), torch.zeros(1, 64, 3), prior, joints,
+                         joints, mask, torch.tensor([100]), queries.index_fill(2, torch.tensor([6, 7]), parts),
+                         query_prior)
+
+    fresh = SkinningDenoiser(TINY).eval()
+    for name, parameter in fresh.named_parameters():  # all but the part embedding made to matter
+        if not parameter.abs().sum() and name != "part_embedding.weight":
+            torch.nn.init.normal_(parameter, std=0.2)
+    torch.testing.assert_close(outputs(fresh, 1.0), outputs(fresh, 0.1))
+    trained = scrambled(TINY)
+    assert (outputs(trained, 1.0) - outputs(trained, 0.1)).abs().max() > 1e-3

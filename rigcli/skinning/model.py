@@ -6,7 +6,8 @@ through cross-attention stages, each followed by self-attention among the latent
 joint and global shape tokens, with the diffusion time entering every self-attention block through
 adaptive LayerNorm. The clean function is then decoded at any query point, from the latents and
 the noised values at the query's nearest context points, so a large mesh is evaluated in chunks of
-its own vertices rather than resampled.
+its own vertices rather than resampled. Every point also carries the `part_features` of the mesh's
+connected part it lies on: how artists paint a mesh depends on how many separate pieces it is made of.
 
 Joint slots are handled symmetrically: a point's value vector enters as the sum of its weights times
 each joint's embedding, and a (point, joint) output comes from that point's feature, that joint's
@@ -24,6 +25,7 @@ import torch
 import torch.nn as nn
 
 from rigcli.layers import AdaptiveBlock, Block, ShapeEncoder, fourier_features, fourier_frequencies
+from rigcli.skinning.parts import PART_FEATURES
 
 
 @dataclass
@@ -57,6 +59,9 @@ class SkinningDenoiser(nn.Module):
         self.joint_embedding = nn.Sequential(nn.Linear(2 * point_features - 6, width), nn.GELU(), nn.Linear(width, width))
         self.time_embedding = nn.Sequential(nn.Linear(width, width), nn.GELU(), nn.Linear(width, width))
         self.point_embedding = nn.Linear(point_features, width)
+        # Zero at first, so a model trained before these features existed starts as it was.
+        self.part_embedding = nn.Linear(PART_FEATURES, width, bias=False)
+        nn.init.zeros_(self.part_embedding.weight)
         self.value_embedding = nn.Linear(width, width, bias=False)  # a joint's embedding, per unit of f_t
         self.prior_embedding = nn.Linear(width, width, bias=False)  # a joint's embedding, per unit of prior
         self.latents = nn.Parameter(torch.randn(config.latents, width) * 0.02)
@@ -94,9 +99,9 @@ class SkinningDenoiser(nn.Module):
         """Latent and joint tokens from the noised function; with the joints, parents, context points
         and f_t there, everything `decode` reads.
 
-        `points` `(B,N,6)` surface points with normals, `shape` their `self.shape(points)` tokens
-        (the same at every diffusion level, so a sampler computes them once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)`
-        the geodesic prior in [0, 1], `joints` and `parents` `(B,J,3)` each joint's position and its
+        `points` `(B,N,POINT_COLUMNS)` surface points with normals and part features, `shape` their
+        `self.shape(points)` tokens (the same at every diffusion level, so a sampler computes them
+        once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)` the geodesic prior in [0, 1], `joints` and `parents` `(B,J,3)` each joint's position and its
         parent's (the root's own), `mask` `(B,J)` the slots in use, `t` `(B,)` the diffusion level.
         """
         valid = mask.to(points.dtype)[..., None]
@@ -104,7 +109,7 @@ class SkinningDenoiser(nn.Module):
         time = self.time_embedding(timestep_features(t, self.config.width))
         # A point's values enter as a blend of joint embeddings: f_t and the prior both in [0, 1] units.
         context = (
-            self.point_embedding(self.embed_points(points))
+            self.embed_points(points)
             + torch.einsum("bnj,bjw->bnw", (noised + 1) / 2, self.value_embedding(joint_tokens))
             + torch.einsum("bnj,bjw->bnw", prior, self.prior_embedding(joint_tokens))
         )
@@ -121,7 +126,7 @@ class SkinningDenoiser(nn.Module):
 
     def decode(self, tokens: tuple[torch.Tensor, ...], queries: torch.Tensor, query_prior: torch.Tensor,
                mask: torch.Tensor, nearest: torch.Tensor | None = None) -> torch.Tensor:
-        """The clean function `(B,M,J)` at `queries` `(B,M,6)` whose prior is `query_prior` `(B,M,J)`;
+        """The clean function `(B,M,J)` at `queries` `(B,M,POINT_COLUMNS)` whose prior is `query_prior` `(B,M,J)`;
         `nearest` is `nearest_points` of the queries among the context points, when already known."""
         latents, joint_tokens, joints, parents, context_points, noised = tokens
         if nearest is None:
@@ -130,7 +135,7 @@ class SkinningDenoiser(nn.Module):
         batch = torch.arange(len(noised), device=noised.device)[:, None, None]
         local = noised[batch, nearest].mean(dim=2) * valid  # f_t averaged over each query's neighbours
         feature = (
-            self.point_embedding(self.embed_points(queries))
+            self.embed_points(queries)
             + torch.einsum("bmj,bjw->bmw", query_prior, self.prior_embedding(joint_tokens))
             + torch.einsum("bmj,bjw->bmw", (local + 1) / 2 * valid, self.value_embedding(joint_tokens))
         )
@@ -145,10 +150,16 @@ class SkinningDenoiser(nn.Module):
         return torch.cat([xyz, fourier_features(xyz, self.frequencies)], dim=-1)
 
     def embed_points(self, points: torch.Tensor) -> torch.Tensor:
-        return torch.cat([points[..., :3], points[..., 3:6], fourier_features(points[..., :3], self.frequencies)], -1)
+        """`(B,N,width)` features of points with normals and part features (the point embeddings' sum)."""
+        xyz = points[..., :3]
+        geometry = torch.cat([xyz, points[..., 3:6], fourier_features(xyz, self.frequencies)], -1)
+        return self.point_embedding(geometry) + self.part_embedding(points[..., 6:])
 
 
 PAIR_GEOMETRY = 6
+
+# A point's columns: position, normal, then `part_features` of the vertex it lies nearest.
+POINT_COLUMNS = 6 + PART_FEATURES
 
 
 def nearest_points(queries: torch.Tensor, points: torch.Tensor, count: int) -> torch.Tensor:

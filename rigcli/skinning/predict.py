@@ -15,6 +15,7 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig, nearest_points
+from rigcli.skinning.parts import part_features
 
 log = logging.getLogger("rigcli")
 
@@ -25,14 +26,16 @@ QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex mes
 # Influences under this share of a vertex's strongest are dropped, and so are joints outside
 # `candidate_joints`: the model's small errors around "no influence" would otherwise add up over
 # dozens of joints (on 19 held-out artist models, precision 42% without the second rule, 70% with it).
-INFLUENCE_FLOOR = 0.1
+INFLUENCE_FLOOR = 0.05
 
 # Sampled functions averaged per mesh, and the power their mean is raised to before rows are
 # normalized. One DDIM sample carries its draw's noise into every vertex; the mean of a few
 # estimates the expected weights instead, but blurs their boundaries, which the power sharpens again.
-# Chosen on 19 held-out artist models of data/train (see weights/README.md).
+# Chosen on the 19 held-out artist models of data/train as the setting whose worst gain over the
+# prior is largest, across L1 and deformation and across the smoothly painted models (1.8 or more
+# influences per vertex) and the rest: the sharpest setting suits the second group and not the first.
 SAMPLES = 4
-SHARPNESS = 3.0
+SHARPNESS = 1.5
 
 
 def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
@@ -116,8 +119,10 @@ def diffusion_weights(
     points, cube = prepare_points(mesh.vertices, mesh.faces, seed=seed)
     points = points[np.random.default_rng(seed).choice(len(points), model.config.points, replace=False)]
     vertices = cube.apply(mesh.vertices)
-    queries = np.hstack([vertices, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).vertex_normals])
+    parts = part_features(mesh.vertices, mesh.faces)
+    queries = np.hstack([vertices, trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).vertex_normals, parts])
     nearest = scipy.spatial.cKDTree(vertices).query(points[:, :3])[1]
+    points = np.hstack([points, parts[nearest]])
     joints = cube.apply(skeleton.joints)
     parents = joints[np.maximum(skeleton.parents, 0)]  # the root stands for its own parent
     mask = torch.ones(1, len(skeleton), dtype=torch.bool)

@@ -23,7 +23,8 @@ from rigcli.errors import InputError
 from rigcli.io.npz import Sample
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.geodesic import geodesic_prior
-from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
+from rigcli.skinning.parts import part_features
 from rigcli.skinning.predict import candidate_joints, sample_weights
 from rigcli.training import TrainConfig, train
 
@@ -35,8 +36,9 @@ QUERIES = 1024  # per example in a batch: where the clean weights are supervised
 
 @dataclass(frozen=True)
 class SkinExample:
-    """Surface points `(P,6)` with weights and prior `(P,J)` (float16), and the skeleton's joints
-    `(J,3)` and parents `(J,)`, all in the sample's Y-up unit cube."""
+    """Surface points `(P,POINT_COLUMNS)` (with normals and part features) with weights and prior
+    `(P,J)` (float16), and the skeleton's joints `(J,3)` and parents `(J,)`, all in the sample's Y-up
+    unit cube."""
 
     points: np.ndarray
     weights: np.ndarray
@@ -47,13 +49,14 @@ class SkinExample:
 
 
 def skin_example(sample: Sample) -> SkinExample:
-    """The sample's stored points with the weights and prior of each one's nearest vertex."""
+    """The sample's stored points with the part features, weights and prior of each one's nearest vertex."""
     rig = sample.rig
     weights = rig.weights.toarray() if hasattr(rig.weights, "toarray") else np.asarray(rig.weights)
     prior = geodesic_prior(rig.mesh.vertices, rig.mesh.faces, rig.skeleton)
     rng = np.random.default_rng(zlib.crc32(sample.uuid.encode()))
     points = sample.points[rng.choice(len(sample.points), min(STORED_POINTS, len(sample.points)), replace=False)]
     nearest = scipy.spatial.cKDTree(rig.mesh.vertices).query(points[:, :3])[1]
+    points = np.hstack([points, part_features(rig.mesh.vertices, rig.mesh.faces)[nearest]])
     return SkinExample(points.astype(np.float32), weights[nearest].astype(np.float16), prior[nearest].astype(np.float16),
                        rig.skeleton.joints.astype(np.float32), rig.skeleton.parents.copy(), sample.uuid)
 
@@ -63,7 +66,10 @@ def load_examples(data: Path, max_joints: int, exclude: tuple[str, ...], max_sam
     """The usable samples under `data` (the first `max_samples`) as `SkinExample`s, computed once and
     then read from `cache`."""
     if cache.exists():
-        return torch.load(cache, weights_only=False)
+        examples = torch.load(cache, weights_only=False)
+        if examples[0].points.shape[1] != POINT_COLUMNS:
+            raise InputError(f"{cache} was cached before points carried part features: delete it to recompute")
+        return examples
     usable = (s for s in iter_samples(data) if s.points is not None and len(s.rig.skeleton) <= max_joints
               and not s.uuid.startswith(exclude))
     samples = list(itertools.islice(usable, max_samples))
@@ -84,7 +90,7 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) ->
     scale = rng.uniform(0.8, 1.0)
     shift = rng.uniform(-0.5, 0.5, size=3) * (1 - scale) * 0.5
     xyz = points[:, :3] @ turn.T * scale + shift
-    return np.concatenate([xyz, points[:, 3:] @ turn.T], axis=1), joints @ turn.T * scale + shift
+    return np.concatenate([xyz, points[:, 3:6] @ turn.T, points[:, 6:]], axis=1), joints @ turn.T * scale + shift
 
 
 def padded(examples: list[SkinExample], rng: np.random.Generator, context: int, queries: int, augmented: bool):
@@ -186,9 +192,11 @@ def train_skinning(
     validation_percent: int = 8,
     validated: int = 48,
     workers: int = 2,
+    init: Path | None = None,
 ) -> Path:
     """Train on every shard sample under `data` (but ids starting with an `exclude` prefix); returns
-    the last checkpoint. Priors are computed once and cached in `out`."""
+    the last checkpoint. Priors are computed once and cached in `out`. `init` starts from another
+    checkpoint's weights (of the same config), with a fresh optimizer."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_examples(data, model_config.max_joints, exclude, max_samples, out / "examples.pt", workers)
     # Validation scores `validated` held-out rigs, distinct models before posed copies of them.
@@ -206,4 +214,5 @@ def train_skinning(
         out,
         device,
         objective=masked_mse,
+        init=init,
     )
