@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -66,7 +67,7 @@ def test_killed_then_resumed_run_matches_an_uninterrupted_one(tmp_path: Path) ->
 
 def test_fine_tuning_starts_from_the_init_weights_and_a_resume_ignores_them(tmp_path: Path) -> None:
     trained = train_run(tmp_path / "first")
-    zero_steps = TrainConfig(**{**CONFIG.__dict__, "steps": 0})
+    zero_steps = dataclasses.replace(CONFIG, steps=0)
     fresh = Regression()
     train(fresh, {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "tuned",
           init=tmp_path / "first" / "last.pt")

@@ -101,8 +101,9 @@ class SkinningDenoiser(nn.Module):
 
         `points` `(B,N,POINT_COLUMNS)` surface points with normals and part features, `shape` their
         `self.shape(points)` tokens (the same at every diffusion level, so a sampler computes them
-        once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)` the geodesic prior in [0, 1], `joints` and `parents` `(B,J,3)` each joint's position and its
-        parent's (the root's own), `mask` `(B,J)` the slots in use, `t` `(B,)` the diffusion level.
+        once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)` the geodesic prior in [0, 1],
+        `joints` and `parents` `(B,J,3)` each joint's position and its parent's (the root's own),
+        `mask` `(B,J)` the slots in use, `t` `(B,)` the diffusion level.
         """
         valid = mask.to(points.dtype)[..., None]
         joint_tokens = self.joint_embedding(torch.cat([self.embed_xyz(joints), self.embed_xyz(parents)], -1)) * valid
@@ -126,8 +127,9 @@ class SkinningDenoiser(nn.Module):
 
     def decode(self, tokens: tuple[torch.Tensor, ...], queries: torch.Tensor, query_prior: torch.Tensor,
                mask: torch.Tensor, nearest: torch.Tensor | None = None) -> torch.Tensor:
-        """The clean function `(B,M,J)` at `queries` `(B,M,POINT_COLUMNS)` whose prior is `query_prior` `(B,M,J)`;
-        `nearest` is `nearest_points` of the queries among the context points, when already known."""
+        """The clean function `(B,M,J)` at `queries` `(B,M,POINT_COLUMNS)` whose prior is
+        `query_prior` `(B,M,J)`; `nearest` is `nearest_points` of the queries among the context
+        points, when already known."""
         latents, joint_tokens, joints, parents, context_points, noised = tokens
         if nearest is None:
             nearest = nearest_points(queries[..., :3], context_points, self.config.neighbours)

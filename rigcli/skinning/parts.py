@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse
+import trimesh
 from scipy.sparse.csgraph import connected_components
 
 from rigcli.preprocess.normalize import UnitCube
@@ -38,9 +39,7 @@ def part_features(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     edges = np.concatenate([corners[:, [0, 1]], corners[:, [1, 2]]])
     graph = scipy.sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(welded),) * 2)
     count, part_of = connected_components(graph, directed=False)
-    triangles = welded[corners]
-    areas = np.linalg.norm(np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]), axis=1)
-    part_area = np.bincount(part_of[corners[:, 0]], areas, minlength=count)
+    part_area = np.bincount(part_of[corners[:, 0]], trimesh.triangles.area(welded[corners]), minlength=count)
     share = part_area / max(part_area.sum(), 1e-12)
     many = min(np.log(count) / np.log(MANY_PARTS), 1.0)
     return np.stack([share[part_of[vertex_of]], np.full(len(vertices), many)], axis=1).astype(np.float32)
