@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument("--models", type=int, default=4)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--skeletons", action="store_true", help="skin to the given skeletons, do not generate")
-    parser.add_argument("--skinning", choices=SKINNINGS, default="prior")
+    parser.add_argument("--skinning", choices=SKINNINGS, default="diffusion")
     args = parser.parse_args()
     models = sorted((p for p in args.data.glob("*.obj") if p.with_name(f"{p.stem}_rig.txt").is_file()),
                     key=lambda p: p.stat().st_size)[: args.models]

@@ -31,7 +31,7 @@ class Rigger:
 
     ordering: str = "spatial"
     seed: int = 0
-    skinning: str = "prior"
+    skinning: str = "diffusion"
     generator: str = "transformer"
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
@@ -86,7 +86,7 @@ class Rigger:
 
 
 def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0,
-             skinning: str = "prior") -> Rig:
+             skinning: str = "diffusion") -> Rig:
     """Rig one mesh (see `Rigger.rig`)."""
     return Rigger(ordering, seed, skinning).rig(mesh, skeleton)
 

@@ -5,16 +5,23 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
+import trimesh
 
+from conftest import RIGGED, requires_shared
 from rigcli.data.build import unit_cube_sample
 from rigcli.data.synth.generate import generate
+from rigcli.eval.skinning import skinning_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.rig import Mesh
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.geodesic import geodesic_prior
 from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
-from rigcli.skinning.predict import candidate_joints, diffusion_weights
+from rigcli.skinning import predict
+from rigcli.skinning.predict import candidate_joints, diffusion_weights, load_denoiser
 from rigcli.skinning.train import make_batch, masked_mse, skin_example, validation
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -120,6 +127,41 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert np.abs(weights - prior).sum(axis=1).mean() > 0.02
     small = scrambled(SkinningModelConfig(**{**TINY.to_dict(), "max_joints": len(skeleton) - 1}))
     assert diffusion_weights(mesh, skeleton, prior, small) is prior
+
+
+def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_model(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    mannequin = load_mesh(EXAMPLES / "mannequin.obj")
+    skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
+    # A second part: a small box inside the torso, not joined to the body.
+    box = trimesh.creation.box([0.05] * 3)
+    box.apply_translation(skeleton.joints[0])
+    two_parts = Mesh(np.vstack([mannequin.vertices, box.vertices]),
+                     np.vstack([mannequin.faces, box.faces + len(mannequin.vertices)]))
+    model = scrambled(TINY)
+    for mesh, one_part in ((mannequin, True), (two_parts, False)):
+        prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        blended = diffusion_weights(mesh, skeleton, prior, model)
+        monkeypatch.setattr(predict, "ONE_PART_TRUST", 1.0)
+        alone = diffusion_weights(mesh, skeleton, prior, model)
+        monkeypatch.undo()
+        expected = predict.ONE_PART_TRUST * alone + (1 - predict.ONE_PART_TRUST) * prior if one_part else alone
+        np.testing.assert_allclose(blended, expected, atol=1e-6)
+        assert np.abs(alone - prior).sum(axis=1).mean() > 0.02
+
+
+@requires_shared
+def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
+    # A 13-part robot from the test set, never trained on: the prior's L1 there is 1.44, the worst but two.
+    mesh = load_mesh(RIGGED / "godot_platformer_enemy.obj")
+    skeleton, truth = read_rignet(RIGGED / "godot_platformer_enemy_rig.txt", len(mesh.vertices))
+    prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+    cube = UnitCube.fit(mesh.vertices)
+    before = skinning_metrics(prior, truth, skeleton, mesh.vertices, cube)
+    after = skinning_metrics(diffusion_weights(mesh, skeleton, prior, load_denoiser()), truth, skeleton,
+                             mesh.vertices, cube)
+    assert after["avg_l1"] < 0.6 * before["avg_l1"]
+    assert after["deformation"] < 0.8 * before["deformation"]
 
 
 def test_part_features_reach_the_output_but_not_before_training() -> None:

@@ -56,7 +56,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Skeleton model: spatial, or hier (root-first hierarchy).")
 @click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
               help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
-@click.option("--skinning", type=click.Choice(SKINNINGS), default="prior", show_default=True,
+@click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
               help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it.")
 @click.option("--skeletons", type=click.Path(path_type=Path),
               help="Use the given skeletons in this folder, mirroring IN_DIR (a/b_rig.txt for a/b.obj), "

@@ -38,7 +38,7 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--seed", default=0, show_default=True, help="Seed for point sampling and resampling.")
 @click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
               help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
-@click.option("--skinning", type=click.Choice(SKINNINGS), default="prior", show_default=True,
+@click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
               help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
                    "(needs a trained weights/skinning.pt).")
 @click.option("--max-influences", default=4, show_default=True, type=click.IntRange(1, 8),
