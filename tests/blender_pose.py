@@ -6,6 +6,7 @@ Runs under rigcheck's Python (bpy 5.0.1); tests/test_fbx.py calls it:
 
 POSES.json lists `[bone name, 4x4 world-space delta]`, parents before children; each bone is moved to
 `delta @ its rest matrix`, so the pose does not depend on how the importer oriented the bones.
+Or it is `{"frame": F}`: the file's own animation is imported and played to frame F (time 0 at frame 0).
 OUT.npy gets the skinned mesh's evaluated vertices in Blender's world frame, in the file's vertex order.
 """
 
@@ -18,20 +19,25 @@ from mathutils import Matrix
 
 
 def main(model: str, poses: str, out: str) -> None:
+    spec = json.load(open(poses))
+    animated = isinstance(spec, dict)
     bpy.ops.wm.read_factory_settings(use_empty=True)
     if model.lower().endswith(".fbx"):
-        bpy.ops.import_scene.fbx(filepath=model, use_anim=False)
+        bpy.ops.import_scene.fbx(filepath=model, use_anim=animated, anim_offset=0.0)
     else:
         bpy.ops.import_scene.gltf(filepath=model)
     # the skinned mesh (the glTF importer also adds an unlinked bone-shape mesh)
     (mesh,) = [o for o in bpy.context.scene.objects if any(m.type == "ARMATURE" for m in o.modifiers)]
     (armature,) = [m.object for m in mesh.modifiers if m.type == "ARMATURE"]
-    to_world = np.array(armature.matrix_world)
-    rest = {bone.name: np.array(bone.matrix) for bone in armature.pose.bones}
-    for name, delta in json.load(open(poses)):
-        target = np.linalg.inv(to_world) @ np.array(delta) @ to_world @ rest[name]
-        armature.pose.bones[name].matrix = Matrix(target.tolist())
-        bpy.context.view_layer.update()
+    if animated:
+        bpy.context.scene.frame_set(spec["frame"])
+    else:
+        to_world = np.array(armature.matrix_world)
+        rest = {bone.name: np.array(bone.matrix) for bone in armature.pose.bones}
+        for name, delta in spec:
+            target = np.linalg.inv(to_world) @ np.array(delta) @ to_world @ rest[name]
+            armature.pose.bones[name].matrix = Matrix(target.tolist())
+            bpy.context.view_layer.update()
     evaluated = mesh.evaluated_get(bpy.context.evaluated_depsgraph_get())
     data = evaluated.to_mesh()
     points = np.zeros(len(data.vertices) * 3)

@@ -226,6 +226,7 @@ def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.Comple
     np.testing.assert_allclose(weights.toarray(), glb.dense_weights(), atol=1e-5)
     fbx = (folder / "m.fbx").read_bytes()
     assert fbx.startswith(b"Kaydara FBX Binary") and b"mixamorig:LeftForeArm" in fbx
+    assert b"demo\x00\x01AnimStack" in fbx
     with Image.open(folder / "m.png") as preview:
         assert preview.format == "PNG" and preview.size == (1024, 512)
 

@@ -15,15 +15,18 @@ import pytest
 import trimesh
 from PIL import Image
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation, Slerp
 from trimesh.visual.material import PBRMaterial
 
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
 from rigcli.errors import RigcliError
+from rigcli.export.animation import demo_clip
 from rigcli.export.fbx import write_fbx
 from rigcli.export.glb import unit_normals, write_glb
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.rig import Mesh, Rig, Skeleton, top_k_weights
+from rigcli.skinning.lbs import linear_blend_skinning, pose_transforms
 
 TESTS = Path(__file__).resolve().parent
 # rigcheck's Python with bpy, installed by its check.sh on first use
@@ -144,10 +147,38 @@ def read_back(path: str) -> None:
     os._exit(0)
 
 
-def ufbx_read(path: Path) -> dict:
-    code = "import sys; from test_fbx import read_back; read_back(sys.argv[1])"
+def read_clip(path: str, times: str) -> None:
+    """Child process: the file's animation stacks (name, start, stop in seconds) and each bone's local
+    rotation (x, y, z, w) and translation at each of the comma-separated `times`, pickled to stdout."""
+    import ufbx
+
+    held: list = []
+
+    def hold(wrapper):
+        held.append(wrapper)
+        return wrapper
+
+    scene = hold(ufbx.load_file(path, strict=True))
+    stacks = [hold(hold(scene.anim_stacks)[i]) for i in range(len(hold(scene.anim_stacks)))]
+    out = {"stacks": [(stack.name, stack.time_begin, stack.time_end) for stack in stacks], "bones": {}}
+    anim = hold(stacks[0].anim)
+    nodes = hold(scene.nodes)
+    for i in range(len(nodes)):
+        node = hold(nodes[i])
+        if hold(node.bone) is None:
+            continue
+        transforms = [hold(ufbx.evaluate_transform(anim, node, float(t))) for t in times.split(",")]
+        out["bones"][node.name] = [((r := hold(t.rotation)).x, r.y, r.z, r.w, (v := hold(t.translation)).x, v.y, v.z)
+                                   for t in transforms]
+    sys.stdout.buffer.write(pickle.dumps(out))
+    sys.stdout.flush()
+    os._exit(0)
+
+
+def ufbx_read(path: Path, reader: str = "read_back", *args: str) -> dict:
+    code = f"import sys; from test_fbx import {reader}; {reader}(*sys.argv[1:])"
     child = subprocess.run(
-        [sys.executable, "-c", code, str(path)], capture_output=True, cwd=TESTS, timeout=120
+        [sys.executable, "-c", code, str(path), *args], capture_output=True, cwd=TESTS, timeout=120
     )
     assert child.returncode == 0, child.stderr.decode(errors="replace")
     return pickle.loads(child.stdout)
@@ -211,6 +242,30 @@ def test_ufbx_reads_back_joints_weights_and_mesh(tmp_path, max_influences):
     np.testing.assert_array_equal(read["face_material"], face_material)
 
 
+def test_demo_clip_reads_back_at_every_key(tmp_path):
+    rig = branching_rig()
+    path = tmp_path / "tree.fbx"
+    write_fbx(path, rig, demo_animation=True)
+    times, rotations = demo_clip(rig.skeleton.joints, rig.skeleton.parents)
+    between = (times[:-1] + times[1:]) / 2
+    read = ufbx_read(path, "read_clip", ",".join(map(str, [*times, *between])))
+    assert read["stacks"] == [("demo", 0.0, times[-1])]
+    offsets = rig.skeleton.joints - np.where((rig.skeleton.parents >= 0)[:, None],
+                                             rig.skeleton.joints[rig.skeleton.parents], 0.0)
+    for j, name in enumerate(rig.skeleton.names):
+        values = np.array(read["bones"][name])
+        at_keys, halfway = values[: len(times)], values[len(times):]
+        # the same rotation, up to the quaternion's sign, at every key; the rest offset throughout
+        np.testing.assert_allclose(np.abs(np.sum(at_keys[:, :4] * rotations[:, j], axis=1)), 1, atol=1e-6)
+        np.testing.assert_allclose(values[:, 4:], np.broadcast_to(offsets[j], (len(values), 3)), atol=1e-6)
+        # between keys, linear Euler curves stay within a degree of the glTF clip's spherical blend
+        slerped = [Slerp(times[k:k + 2], Rotation.from_quat(rotations[k:k + 2, j]))(t).as_quat()
+                   for k, t in enumerate(between)]
+        gap = Rotation.from_quat(halfway[:, :4]).inv() * Rotation.from_quat(slerped)
+        assert np.degrees(gap.magnitude()).max() < 1.0
+    assert np.ptp(np.array(read["bones"]["top"])[:, :4], axis=0).max() > 0.1  # the clip does move
+
+
 def test_untextured_mesh_without_materials(tmp_path):
     rig = branching_rig()
     rig = Rig(Mesh.from_arrays(rig.mesh.vertices, rig.mesh.faces, "plain"), rig.skeleton, rig.weights)
@@ -257,10 +312,11 @@ def pose_deltas(skeleton: Skeleton, posed: dict[int, np.ndarray], degrees: float
     return deltas
 
 
-def blender_pose(path: Path, poses: list[tuple[str, np.ndarray]], out: Path) -> np.ndarray:
-    """Blender's deformed vertices (world) for `path` with the bones posed by world-space deltas."""
+def blender_pose(path: Path, poses: list | dict, out: Path) -> np.ndarray:
+    """Blender's deformed vertices (world) for `path` with the bones posed by world-space deltas
+    `[name, 4x4 list]`, or played to a frame of its own animation `{"frame": F}` (see blender_pose.py)."""
     spec = out.with_suffix(".json")
-    spec.write_text(json.dumps([[name, delta.tolist()] for name, delta in poses]))
+    spec.write_text(json.dumps(poses))
     result = subprocess.run(
         [str(BLENDER_PYTHON), str(TESTS / "blender_pose.py"), str(path), str(spec), str(out)],
         capture_output=True, text=True, timeout=300,
@@ -284,7 +340,7 @@ def test_blender_poses_fbx_like_glb(tmp_path, model):
     posed = dict(zip(busiest.tolist(), np.eye(3)))
     deltas = pose_deltas(skeleton, posed)
     order = [j for j in skeleton.topological_order() if j in posed]  # parents before children
-    to_blender = [(skeleton.names[j], Y_UP_TO_BLENDER @ deltas[j] @ Y_UP_TO_BLENDER.T) for j in order]
+    to_blender = [[skeleton.names[j], (Y_UP_TO_BLENDER @ deltas[j] @ Y_UP_TO_BLENDER.T).tolist()] for j in order]
     from_fbx = blender_pose(fbx, to_blender, tmp_path / "fbx.npy")
     from_glb = blender_pose(glb, to_blender, tmp_path / "glb.npy")
 
@@ -300,3 +356,23 @@ def test_blender_poses_fbx_like_glb(tmp_path, model):
         assert deformed.shape == (len(rig.mesh.vertices), 3)
         assert np.linalg.norm(deformed - expected[:, :3], axis=1).max() < 1e-5 * diagonal + 1e-6
     assert np.linalg.norm(from_fbx - from_glb, axis=1).max() < 1e-5 * diagonal + 1e-6
+
+
+@requires_rigcheck
+def test_blender_plays_the_fbx_demo_clip(tmp_path):
+    rig = branching_rig()
+    path = tmp_path / "tree.fbx"
+    write_fbx(path, rig, demo_animation=True)
+    times, rotations = demo_clip(rig.skeleton.joints, rig.skeleton.parents)
+    index, top = top_k_weights(rig.dense_weights(), 4)
+    weights = np.zeros(rig.weights.shape)
+    np.put_along_axis(weights, index, top, axis=1)
+    diagonal = np.linalg.norm(np.ptp(rig.mesh.vertices, axis=0))
+    for key in (3, 9):  # 0.25 s and 0.75 s: frames 6 and 18 at the file's 24 frames a second
+        frame = round(times[key] * 24)
+        played = blender_pose(path, {"frame": frame}, tmp_path / f"frame{frame}.npy")
+        transforms = pose_transforms(rig.skeleton, Rotation.from_quat(rotations[key]).as_matrix())
+        expected = linear_blend_skinning(rig.mesh.vertices, weights, transforms) @ Y_UP_TO_BLENDER[:3, :3].T
+        rest = rig.mesh.vertices @ Y_UP_TO_BLENDER[:3, :3].T
+        assert np.linalg.norm(expected - rest, axis=1).max() > 0.02 * diagonal  # the clip moves it
+        assert np.linalg.norm(played - expected, axis=1).max() < 1e-5 * diagonal

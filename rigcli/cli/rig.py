@@ -44,7 +44,7 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--max-influences", default=4, show_default=True, type=click.IntRange(1, 8),
               help="Joints per vertex in the written files (top-k, renormalized).")
 @click.option("--demo-animation", is_flag=True,
-              help="Add a two-second looping clip that bends every joint (.glb and .gltf outputs).")
+              help="Add a two-second looping clip that bends every joint (.glb, .gltf and .fbx outputs).")
 @click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
 @click.option("--preview", type=click.Path(path_type=Path),
@@ -66,7 +66,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         if path is not None:
             check_writable(path)
     if demo_animation and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
-        log.warning("--demo-animation: only .glb and .gltf outputs carry the clip")
+        log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()
     mesh = load_mesh(input_path)
     rigger = Rigger(ordering, seed, skinning, generator)

@@ -1,4 +1,5 @@
-"""Rigged binary FBX: the mesh with its materials and embedded textures, one LimbNode per joint, one skin.
+"""Rigged binary FBX: the mesh with its materials and embedded textures, one LimbNode per joint, one skin,
+and optionally the demo clip (`rigcli.export.animation`) as an animation stack.
 
 The file is Y-up in metres, the rig's own frame, and says so in GlobalSettings (UpAxis Y,
 UnitScaleFactor 100 cm), so Blender, Unity, Unreal and Maya bring it in upright and at its size.
@@ -15,8 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 from PIL import Image
+from scipy.spatial.transform import Rotation
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
+from rigcli.export.animation import demo_clip
 from rigcli.export.fbx_binary import Node, encode_file
 from rigcli.export.glb import encode_image, unit_normals, vertex_colors
 from rigcli.io.atomic import atomic_output
@@ -29,19 +32,23 @@ TEXTURE_SLOTS = {
     "normalTexture": "NormalMap",
     "emissiveTexture": "EmissiveColor",
 }
+TICKS_PER_SECOND = 46_186_158_000  # FBX's unit of time (KTime)
+FRAMES_24 = 11  # GlobalSettings TimeMode for 24 frames a second: the demo clip's keys fall on frames
+LINEAR_KEYS = 0x4  # KeyAttrFlags: linear interpolation between keys
 
 
-def write_fbx(path: str | os.PathLike, rig: Rig, max_influences: int = 4) -> None:
+def write_fbx(path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> None:
     """Write `rig` atomically as binary FBX 7.4 with its textures embedded.
 
     Each vertex keeps its `max_influences` strongest joints, renormalized to sum to 1.
+    `demo_animation` adds the demo clip as the animation stack "demo".
     """
-    data = encode_file(to_fbx(rig, max_influences), creator="rigcli")
+    data = encode_file(to_fbx(rig, max_influences, demo_animation), creator="rigcli")
     with atomic_output(path) as temporary:
         temporary.write_bytes(data)
 
 
-def to_fbx(rig: Rig, max_influences: int = 4) -> list[Node]:
+def to_fbx(rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> list[Node]:
     """The file's top-level nodes after its header."""
     if max_influences < 1:
         raise ValueError(f"max_influences must be at least 1, got {max_influences}")
@@ -56,14 +63,22 @@ def to_fbx(rig: Rig, max_influences: int = 4) -> list[Node]:
     bones = scene.skeleton(rig.skeleton)
     scene.skin(geometry, bones, rig, max_influences)
     scene.bind_pose(mesh_model, bones, rig.skeleton)
+    takes = Node("Takes", children=[Node("Current", [""])])
+    length = np.int64(0)
+    if demo_animation:
+        times, rotations = demo_clip(rig.skeleton.joints, rig.skeleton.parents)
+        length = scene.animation("demo", bones, times, rotations)
+        takes = Node("Takes", children=[Node("Current", ["demo"]), Node("Take", ["demo"], [
+            Node("FileName", ["demo.tak"]), Node("LocalTime", [np.int64(0), length]),
+            Node("ReferenceTime", [np.int64(0), length])])])
     return [
-        global_settings(),
+        global_settings(length),
         documents(),
         Node("References"),
         scene.definitions(),
         Node("Objects", children=scene.objects),
         Node("Connections", children=scene.connections),
-        Node("Takes", children=[Node("Current", [""])]),
+        takes,
     ]
 
 
@@ -72,7 +87,8 @@ def properties(*entries: tuple) -> Node:
     return Node("Properties70", children=[Node("P", list(entry)) for entry in entries])
 
 
-def global_settings() -> Node:
+def global_settings(length: np.int64) -> Node:
+    """The file's axes and unit, and its timeline: 24 frames a second, from 0 to `length` (KTime)."""
     # Y up, Z front, X right (right-handed) and 1 unit = 100 cm, for both the file and its "original".
     axes = [("UpAxis", 1), ("UpAxisSign", 1), ("FrontAxis", 2), ("FrontAxisSign", 1), ("CoordAxis", 0),
             ("CoordAxisSign", 1), ("OriginalUpAxis", 1), ("OriginalUpAxisSign", 1)]
@@ -83,6 +99,10 @@ def global_settings() -> Node:
             *[(name, "int", "Integer", "", value) for name, value in axes],
             ("UnitScaleFactor", "double", "Number", "", 100.0),
             ("OriginalUnitScaleFactor", "double", "Number", "", 100.0),
+            ("TimeMode", "enum", "", "", FRAMES_24),
+            ("TimeSpanStart", "KTime", "Time", "", np.int64(0)),
+            ("TimeSpanStop", "KTime", "Time", "", length),
+            ("CustomFrameRate", "double", "Number", "", 24.0),
         )
     )
     return settings
@@ -264,6 +284,40 @@ class Scene:
             ], name_class="SubDeformer")
             self.connect(cluster, skin)
             self.connect(bone, cluster)
+
+    def animation(self, name: str, bones: list[np.int64], times: np.ndarray, rotations: np.ndarray) -> np.int64:
+        """An animation stack turning each moving bone through its local rotations `(K,J,4)` (x, y, z, w
+        quaternions) at `times` `(K,)` seconds, as keys on its Lcl Rotation in Euler XYZ degrees
+        (FBX's default order: X applied first). Returns the stack's length in KTime."""
+        ticks = np.round(np.asarray(times) * TICKS_PER_SECOND).astype(np.int64)
+        stack = self.add("AnimationStack", name, "", [properties(*(
+            (f"{span}{end}", "KTime", "Time", "", tick)
+            for span in ("Local", "Reference") for end, tick in (("Start", ticks[0]), ("Stop", ticks[-1]))))],
+            name_class="AnimStack")
+        layer = self.add("AnimationLayer", "BaseLayer", "", [], name_class="AnimLayer")
+        self.connect(layer, stack)
+        keys, joints = rotations.shape[:2]
+        degrees = Rotation.from_quat(rotations.reshape(-1, 4)).as_euler("xyz", degrees=True).reshape(keys, joints, 3)
+        for bone, curves in zip(bones, degrees.transpose(1, 2, 0)):  # curves: (3, K) per bone
+            if not curves.any():
+                continue
+            node = self.add("AnimationCurveNode", "R", "", [properties(
+                *((f"d|{axis}", "Number", "", "A", float(curve[0])) for axis, curve in zip("XYZ", curves)))],
+                name_class="AnimCurveNode")
+            self.connect(node, layer)
+            self.connect(node, bone, "Lcl Rotation")
+            for axis, curve in zip("XYZ", curves):
+                uid = self.add("AnimationCurve", "", "", [
+                    Node("Default", [float(curve[0])]),
+                    Node("KeyVer", [4009]),
+                    Node("KeyTime", [ticks]),
+                    Node("KeyValueFloat", [curve.astype(np.float32)]),
+                    Node("KeyAttrFlags", [np.array([LINEAR_KEYS], np.int32)]),
+                    Node("KeyAttrDataFloat", [np.zeros(4, np.float32)]),
+                    Node("KeyAttrRefCount", [np.array([keys], np.int32)]),
+                ], name_class="AnimCurve")
+                self.connect(uid, node, f"d|{axis}")
+        return ticks[-1]
 
     def bind_pose(self, mesh_model: np.int64, bones: list[np.int64], skeleton: Skeleton) -> None:
         entries = [(mesh_model, np.eye(4))] + [(b, translation(p)) for b, p in zip(bones, skeleton.joints)]

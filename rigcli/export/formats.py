@@ -17,7 +17,8 @@ from rigcli.rig import Rig, top_k_weights
 # Each format by name, as the suffix that picks its writer.
 FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
 SUFFIXES = tuple(FORMATS.values())
-ANIMATED = (".glb", ".gltf")  # the formats that carry the demo clip
+GLTF = (".glb", ".gltf")
+ANIMATED = (*GLTF, ".fbx")  # the formats that carry the demo clip
 
 
 def check_output(path: str | os.PathLike) -> Path:
@@ -29,14 +30,14 @@ def check_output(path: str | os.PathLike) -> Path:
 
 def write_rig(path: str | os.PathLike, rig: Rig, *, max_influences: int = 4, demo_animation: bool = False) -> None:
     """Write `rig` atomically in the format `path` ends in, each vertex keeping its `max_influences`
-    strongest joints; `demo_animation` adds the demo clip to glTF outputs."""
+    strongest joints; `demo_animation` adds the demo clip to glTF and FBX outputs."""
     name = check_output(path).name.lower()
-    if name.endswith(ANIMATED):
+    if name.endswith(GLTF):
         write_glb(path, rig, max_influences, demo_animation)
     elif name.endswith(".fbx"):
         from rigcli.export.fbx import write_fbx  # on use: glTF and RigNet outputs need no FBX encoder
 
-        write_fbx(path, rig, max_influences)
+        write_fbx(path, rig, max_influences, demo_animation)
     else:
         write_rignet(path, rig.skeleton, strongest(rig.dense_weights(), max_influences))
 
