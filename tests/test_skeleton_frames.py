@@ -13,7 +13,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.generate import generate_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.train import Example, make_batch
+from rigcli.skeleton.train import Example, augment, make_batch
 
 
 def test_paper_frame_is_z_up_and_invertible() -> None:
@@ -44,3 +44,27 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
     # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
     assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
     assert len(skeleton) == len(rig.skeleton)
+
+
+
+def turn_about_vertical(degrees: float) -> np.ndarray:
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_augmentation_turns_points_and_joints_together_within_the_bound() -> None:
+    rng = np.random.default_rng(3)
+    points = np.hstack([rng.uniform(-0.5, 0.5, (200, 3)), np.tile([1.0, 0.0, 0.0], (200, 1))])
+    joints = rng.uniform(-0.4, 0.4, (6, 3))
+    for max_turn in (0.0, 15.0, 180.0):
+        turns = []
+        for seed in range(50):
+            moved, moved_joints = augment(points, joints, np.random.default_rng(seed), max_turn)
+            turns.append(np.degrees(np.arctan2(moved[0, 4], moved[0, 3])))  # the normals carry the turn alone
+            # One similarity moves points and joints: fitted on the turned points, it maps the turned joints.
+            rotation = turn_about_vertical(turns[-1])
+            fit = np.linalg.lstsq(np.c_[points[:, :3] @ rotation.T, np.ones(200)], moved[:, :3], rcond=None)[0]
+            np.testing.assert_allclose(fit[:3], fit[0, 0] * np.eye(3), atol=1e-9)
+            np.testing.assert_allclose(np.c_[joints @ rotation.T, np.ones(6)] @ fit, moved_joints, atol=1e-9)
+        assert np.abs(turns).max() <= max_turn + 1e-9
+        assert max_turn == 0 or np.abs(turns).max() > 0.5 * max_turn

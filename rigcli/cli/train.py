@@ -67,9 +67,11 @@ def command() -> None:
 @click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
 @click.option("--points", default=SkeletonModelConfig.points, show_default=True,
               help="Surface points the encoder reads (in training and at inference).")
+@click.option("--max-turn", default=180.0, show_default=True,
+              help="Augmentation: turn each sample about the vertical by up to this many degrees either way.")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, **train_options) -> None:
+             init: Path | None, max_turn: float, **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
@@ -82,7 +84,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
                                            encoder_layers=encoder_layers, decoder_layers=decoder_layers)
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
-                   exclude=exclude_prefix, init=init)
+                   exclude=exclude_prefix, init=init, max_turn=max_turn)
 
 
 @command.command()

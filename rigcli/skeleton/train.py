@@ -40,9 +40,11 @@ def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton]:
     return to_paper_frame(example.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names)
 
 
-def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Turn about the vertical (z), refit to the unit cube, then shrink and shift inside it."""
-    angle = rng.uniform(0, 2 * np.pi)
+def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
+            max_turn: float = 180.0) -> tuple[np.ndarray, np.ndarray]:
+    """Turn about the vertical (z) by up to `max_turn` degrees either way, refit to the unit cube,
+    then shrink and shift inside it."""
+    angle = np.radians(rng.uniform(-max_turn, max_turn))
     c, s = np.cos(angle), np.sin(angle)
     turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     xyz, normals, joints = points[:, :3] @ turn.T, points[:, 3:] @ turn.T, joints @ turn.T
@@ -53,7 +55,7 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) ->
     return np.concatenate([(xyz - center) * scale + shift, normals], axis=1), (joints - center) * scale + shift
 
 
-def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool):
+def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool, max_turn: float = 180.0):
     """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator."""
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -64,7 +66,7 @@ def make_batch(samples: list[Example], ordering: str, point_count: int, augmente
             cloud = cloud[rng.choice(len(cloud), size=point_count, replace=False)]
             joints = skeleton.joints
             if augmented:
-                cloud, joints = augment(cloud, joints, rng)
+                cloud, joints = augment(cloud, joints, rng, max_turn)
             points.append(cloud)
             sequences.append(with_markers(encode(Skeleton(joints, skeleton.parents, skeleton.names), ordering)))
         tokens = np.full((size, max(map(len, sequences))), PAD)
@@ -114,10 +116,12 @@ def train_skeleton(
     generated: int = 32,
     exclude: tuple[str, ...] = (),
     init: Path | None = None,
+    max_turn: float = 180.0,
 ) -> Path:
     """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
     returns the last checkpoint. `init` starts from another checkpoint's weights (of the same
-    config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer."""
+    config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer.
+    `max_turn` bounds the augmentation's turn about the vertical, in degrees."""
     samples = [
         Example(s.points, s.rig.skeleton, s.uuid) for s in iter_samples(data)
         if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
@@ -130,7 +134,7 @@ def train_skeleton(
     return train(
         SkeletonTransformer(model_config),
         {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
-        make_batch(training, ordering, model_config.points, augmented=True),
+        make_batch(training, ordering, model_config.points, augmented=True, max_turn=max_turn),
         validation(held_out, ordering, model_config.points, generated),
         config,
         out,
