@@ -63,14 +63,10 @@ def to_fbx(rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> l
     bones = scene.skeleton(rig.skeleton)
     scene.skin(geometry, bones, rig, max_influences)
     scene.bind_pose(mesh_model, bones, rig.skeleton)
-    takes = Node("Takes", children=[Node("Current", [""])])
-    length = np.int64(0)
+    take, length = "", np.int64(0)
     if demo_animation:
         times, rotations = demo_clip(rig.skeleton.joints, rig.skeleton.parents)
-        length = scene.animation("demo", bones, times, rotations)
-        takes = Node("Takes", children=[Node("Current", ["demo"]), Node("Take", ["demo"], [
-            Node("FileName", ["demo.tak"]), Node("LocalTime", [np.int64(0), length]),
-            Node("ReferenceTime", [np.int64(0), length])])])
+        take, length = "demo", scene.animation("demo", bones, times, rotations)
     return [
         global_settings(length),
         documents(),
@@ -78,7 +74,7 @@ def to_fbx(rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> l
         scene.definitions(),
         Node("Objects", children=scene.objects),
         Node("Connections", children=scene.connections),
-        takes,
+        takes(take, length),
     ]
 
 
@@ -106,6 +102,17 @@ def global_settings(length: np.int64) -> Node:
         )
     )
     return settings
+
+
+def takes(name: str, length: np.int64) -> Node:
+    """The Takes section: the current take, and that take's span from 0 to `length` (KTime) if any."""
+    block = Node("Takes", children=[Node("Current", [name])])
+    if name:
+        take = block.add("Take", name)
+        take.add("FileName", f"{name}.tak")
+        take.add("LocalTime", np.int64(0), length)
+        take.add("ReferenceTime", np.int64(0), length)
+    return block
 
 
 def documents() -> Node:
