@@ -8,6 +8,7 @@ import os
 import pickle
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -74,20 +75,33 @@ def matrix(ufbx_matrix) -> np.ndarray:
     return m
 
 
-def read_back(path: str) -> None:
-    """Child process: what ufbx reads from the file, pickled to stdout, as stored (no axis conversion).
+def keeper() -> Callable:
+    """For a child process reading with ufbx: a function that returns its argument and keeps it alive.
 
     ufbx 0.0.5's wrappers are freed while still in use unless referenced, and freeing the scene
-    crashes, so every wrapper is kept in `held` and the process leaves with os._exit.
+    crashes, so a reader holds every wrapper this way and leaves through `leave_with`.
     """
-    import ufbx
-
     held: list = []
 
     def hold(wrapper):
         held.append(wrapper)
         return wrapper
 
+    return hold
+
+
+def leave_with(out: dict) -> None:
+    """End a ufbx child process: `out` pickled to stdout, then exit without freeing the scene."""
+    sys.stdout.buffer.write(pickle.dumps(out))
+    sys.stdout.flush()
+    os._exit(0)
+
+
+def read_back(path: str) -> None:
+    """Child process: what ufbx reads from the file, pickled to stdout, as stored (no axis conversion)."""
+    import ufbx
+
+    hold = keeper()
     scene = hold(ufbx.load_file(path, strict=True))  # fail on what ufbx would otherwise repair or skip
     settings = hold(scene.settings)
     axes = hold(settings.axes)
@@ -142,9 +156,7 @@ def read_back(path: str) -> None:
         texture = hold(base.texture)
         content = texture.content if texture is not None else None
         out["materials"].append((material.name, np.array(base.value_vec4), content))
-    sys.stdout.buffer.write(pickle.dumps(out))
-    sys.stdout.flush()
-    os._exit(0)
+    leave_with(out)
 
 
 def read_clip(path: str, times: str) -> None:
@@ -152,14 +164,10 @@ def read_clip(path: str, times: str) -> None:
     rotation (x, y, z, w) and translation at each of the comma-separated `times`, pickled to stdout."""
     import ufbx
 
-    held: list = []
-
-    def hold(wrapper):
-        held.append(wrapper)
-        return wrapper
-
+    hold = keeper()
     scene = hold(ufbx.load_file(path, strict=True))
-    stacks = [hold(hold(scene.anim_stacks)[i]) for i in range(len(hold(scene.anim_stacks)))]
+    stack_list = hold(scene.anim_stacks)
+    stacks = [hold(stack_list[i]) for i in range(len(stack_list))]
     out = {"stacks": [(stack.name, stack.time_begin, stack.time_end) for stack in stacks], "bones": {}}
     anim = hold(stacks[0].anim)
     nodes = hold(scene.nodes)
@@ -170,9 +178,7 @@ def read_clip(path: str, times: str) -> None:
         transforms = [hold(ufbx.evaluate_transform(anim, node, float(t))) for t in times.split(",")]
         out["bones"][node.name] = [((r := hold(t.rotation)).x, r.y, r.z, r.w, (v := hold(t.translation)).x, v.y, v.z)
                                    for t in transforms]
-    sys.stdout.buffer.write(pickle.dumps(out))
-    sys.stdout.flush()
-    os._exit(0)
+    leave_with(out)
 
 
 def ufbx_read(path: Path, reader: str = "read_back", *args: str) -> dict:

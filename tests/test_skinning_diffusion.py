@@ -55,10 +55,15 @@ def scrambled(config: SkinningModelConfig) -> SkinningDenoiser:
     return model.eval()
 
 
+def random_points(rng: np.random.Generator, count: int) -> torch.Tensor:
+    """`(1,count,POINT_COLUMNS)` points with every column uniform in [-0.5, 0.5]."""
+    return torch.tensor(rng.uniform(-0.5, 0.5, (1, count, POINT_COLUMNS)), dtype=torch.float32)
+
+
 def test_unused_joint_slots_change_nothing() -> None:
     model = scrambled(TINY)
     rng = np.random.default_rng(1)
-    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, POINT_COLUMNS)), dtype=torch.float32) for n in (64, 40))
+    points, queries = random_points(rng, 64), random_points(rng, 40)
     joints = torch.tensor(rng.uniform(-0.4, 0.4, (1, 5, 3)), dtype=torch.float32)
     prior = torch.softmax(torch.randn(1, 64, 5), -1)
     query_prior = torch.softmax(torch.randn(1, 40, 5), -1)
@@ -166,7 +171,7 @@ def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
 
 def test_part_features_reach_the_output_but_not_before_training() -> None:
     rng = np.random.default_rng(2)
-    points, queries = (torch.tensor(rng.uniform(-0.5, 0.5, (1, n, POINT_COLUMNS)), dtype=torch.float32) for n in (64, 40))
+    points, queries = random_points(rng, 64), random_points(rng, 40)
     joints = torch.tensor(rng.uniform(-0.4, 0.4, (1, 3, 3)), dtype=torch.float32)
     prior, query_prior = torch.softmax(torch.randn(1, 64, 3), -1), torch.softmax(torch.randn(1, 40, 3), -1)
     mask = torch.ones(1, 3, dtype=torch.bool)

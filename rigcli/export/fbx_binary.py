@@ -23,7 +23,8 @@ CREATION_TIME = "1970-01-01 10:00:00:000"
 FOOTER_ID = b"\xfa\xbc\xab\x09\xd0\xc8\xd4\x66\xb1\x76\xfb\x83\x1c\xf7\x26\x7e"
 FOOTER_MAGIC = b"\xf8\x5a\x8c\x6a\xde\xf5\xd9\x7e\xec\xe9\x0c\xe3\x75\x8f\x29\x0b"
 
-ARRAY_CODES = {np.dtype(np.float64): b"d", np.dtype(np.float32): b"f", np.dtype(np.int64): b"l", np.dtype(np.int32): b"i"}
+ARRAY_CODES = {np.dtype(np.float64): b"d", np.dtype(np.float32): b"f", np.dtype(np.int64): b"l",
+               np.dtype(np.int32): b"i"}
 COMPRESS_ABOVE = 128  # bytes; smaller arrays are stored raw, as Autodesk's FBX Converter does
 ZLIB_LEVEL = 1  # twice as fast as the default level on big meshes, for files a few percent larger
 
