@@ -97,11 +97,37 @@ class AdaptiveBlock(nn.Module):
         return x + gate_m * self.mlp(self.norm_mlp(x) * (1 + scale_m) + shift_m)
 
 
-class ShapeEncoder(nn.Module):
-    """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens."""
+@torch.no_grad()
+def farthest_points(xyz: torch.Tensor, count: int) -> torch.Tensor:
+    """Indices `(B,count)` of a farthest-point sample of each `(B,N,3)` cloud, from its first point."""
+    batch = len(xyz)
+    rows = torch.arange(batch, device=xyz.device)
+    chosen = torch.zeros(batch, count, dtype=torch.long, device=xyz.device)
+    distance = torch.full(xyz.shape[:2], math.inf, device=xyz.device)
+    for i in range(1, count):
+        newest = xyz[rows, chosen[:, i - 1]]
+        distance = torch.minimum(distance, ((xyz - newest[:, None]) ** 2).sum(dim=-1))
+        chosen[:, i] = distance.argmax(dim=1)
+    return chosen
 
-    def __init__(self, width: int, heads: int, tokens: int, layers: int, frequencies: int) -> None:
+
+class ShapeEncoder(nn.Module):
+    """`(B,N,6)` points with normals in the unit cube -> `(B,S,width)` shape tokens.
+
+    With `point_queries` each learned query also carries the embedding of one of S farthest-point
+    samples of the cloud (3DShape2VecSet's point queries), so every shape token is anchored at a
+    place on the surface that a decoder can match against coordinates. That projection starts at
+    zero: an encoder fine-tuned into point queries starts out computing what it did before.
+    """
+
+    def __init__(self, width: int, heads: int, tokens: int, layers: int, frequencies: int,
+                 point_queries: bool = False) -> None:
         super().__init__()
+        self.anchor = None
+        if point_queries:
+            self.anchor = nn.Linear(width, width)
+            nn.init.zeros_(self.anchor.weight)
+            nn.init.zeros_(self.anchor.bias)
         self.register_buffer("frequencies", fourier_frequencies(frequencies))
         self.embed = nn.Linear(3 + 3 + 6 * frequencies, width)
         self.queries = nn.Parameter(torch.randn(tokens, width) * 0.02)
@@ -112,7 +138,11 @@ class ShapeEncoder(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         xyz, normals = points[..., :3], points[..., 3:6]
         features = self.embed(torch.cat([xyz, normals, fourier_features(xyz, self.frequencies)], dim=-1))
-        latents = self.read(self.queries.expand(len(points), -1, -1), context=features)
+        queries = self.queries.expand(len(points), -1, -1)
+        if self.anchor is not None:
+            anchors = farthest_points(xyz, len(self.queries))
+            queries = queries + self.anchor(features[torch.arange(len(points), device=points.device)[:, None], anchors])
+        latents = self.read(queries, context=features)
         for block in self.refine:
             latents = block(latents)
         return self.norm(latents)

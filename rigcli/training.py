@@ -80,13 +80,19 @@ def train(
 
     `batch(generator, size)` draws one training batch; `validate(model)` returns metrics. Resumes
     from `out/last.pt` when it exists; otherwise starts from `init`'s weights when given (a fresh
-    optimizer and schedule: fine-tuning). Checkpoints hold the model config, so a model can be
+    optimizer and schedule: fine-tuning); parameters `init` lacks keep their initialization (a
+    fine-tune may add layers), but every parameter it has must fit. Checkpoints hold the model config, so a model can be
     rebuilt from the file alone.
     """
     out.mkdir(parents=True, exist_ok=True)
-    if init is not None and not (out / "last.pt").exists():
-        model.load_state_dict(torch.load(init, map_location="cpu", weights_only=False)["model"])
     with log_file(out / "train.log"):
+        if init is not None and not (out / "last.pt").exists():
+            state = torch.load(init, map_location="cpu", weights_only=False)["model"]
+            missing, unexpected = model.load_state_dict(state, strict=False)
+            if unexpected:
+                raise ValueError(f"{init} has parameters this model lacks: {', '.join(unexpected)}")
+            if missing:
+                log.info("started from %s; new: %s", init, ", ".join(missing))
         return train_steps(model, model_config, batch, validate, config, out, device, objective)
 
 

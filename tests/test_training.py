@@ -76,3 +76,26 @@ def test_fine_tuning_starts_from_the_init_weights_and_a_resume_ignores_them(tmp_
     resumed = Regression()
     train(resumed, {"kind": "test"}, batch, lambda m: {}, CONFIG, tmp_path / "first", init=tmp_path / "missing.pt")
     assert all(torch.equal(a, b) for a, b in zip(trained.parameters(), resumed.parameters()))
+
+
+class WiderRegression(Regression):
+    """Regression with one layer more, as a fine-tune that adds a layer to a trained model."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.extra = torch.nn.Linear(4, 1)
+
+
+def test_fine_tuning_may_add_parameters_but_must_fit_every_one_it_loads(tmp_path: Path) -> None:
+    trained = train_run(tmp_path / "first")
+    zero_steps = dataclasses.replace(CONFIG, steps=0)
+    wider = WiderRegression()
+    extra = wider.extra.weight.detach().clone()
+    train(wider, {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "wider", init=tmp_path / "first" / "last.pt")
+    assert torch.equal(wider.linear.weight, trained.linear.weight) and torch.equal(wider.extra.weight, extra)
+    # The other way round the checkpoint has a layer the model lacks: refused, not silently dropped.
+    train(WiderRegression(), {"kind": "test"}, batch, lambda m: {}, dataclasses.replace(CONFIG, steps=1),
+          tmp_path / "second")
+    with pytest.raises(ValueError, match="extra.weight"):
+        train(Regression(), {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "narrow",
+              init=tmp_path / "second" / "last.pt")

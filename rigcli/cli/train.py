@@ -69,19 +69,23 @@ def command() -> None:
               help="Surface points the encoder reads (in training and at inference).")
 @click.option("--max-turn", default=180.0, show_default=True,
               help="Augmentation: turn each sample about the vertical by up to this many degrees either way.")
+@click.option("--grounded", is_flag=True,
+              help="Anchor shape tokens at surface points and embed bins by their coordinate "
+                   "(added to an --init model that lacks them).")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, max_turn: float, **train_options) -> None:
+             init: Path | None, max_turn: float, grounded: bool, **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
     if init is not None:
         sizes = checkpoint_sizes(init)
         sizes.pop("ordering")
-        model_config = SkeletonModelConfig(**sizes)
+        model_config = SkeletonModelConfig(**{**sizes, "grounded": grounded or sizes.get("grounded", False)})
     else:
         model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
-                                           encoder_layers=encoder_layers, decoder_layers=decoder_layers)
+                                           encoder_layers=encoder_layers, decoder_layers=decoder_layers,
+                                           grounded=grounded)
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
                    exclude=exclude_prefix, init=init, max_turn=max_turn)

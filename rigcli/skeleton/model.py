@@ -15,7 +15,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from rigcli.layers import Block, ShapeEncoder
+from rigcli.layers import Block, ShapeEncoder, fourier_features, fourier_frequencies
 from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
 
 
@@ -29,6 +29,9 @@ class SkeletonModelConfig:
     fourier_frequencies: int = 8
     max_bones: int = 100
     points: int = 4096  # surface points the encoder reads, in training and at inference
+    # Grounding (off in the first shipped models): shape tokens anchored at surface points, and
+    # each bin token's embedding told its coordinate, so neighbouring bins start out alike.
+    grounded: bool = False
 
     @property
     def max_sequence(self) -> int:
@@ -46,12 +49,25 @@ class SkeletonTransformer(nn.Module):
         super().__init__()
         self.config = config
         self.encoder = ShapeEncoder(config.width, config.heads, config.shape_tokens, config.encoder_layers,
-                                    config.fourier_frequencies)
+                                    config.fourier_frequencies, point_queries=config.grounded)
         self.token_embedding = nn.Embedding(VOCAB_SIZE, config.width)
+        if config.grounded:
+            self.register_buffer("frequencies", fourier_frequencies(config.fourier_frequencies))
+            self.coordinate = nn.Linear(2 * config.fourier_frequencies, config.width, bias=False)
+            nn.init.zeros_(self.coordinate.weight)  # as the encoder's anchors: fine-tuning starts where it was
         self.position_embedding = nn.Embedding(config.max_sequence, config.width)
         self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.decoder_layers))
         self.norm = nn.LayerNorm(config.width)
         self.head = nn.Linear(config.width, VOCAB_SIZE, bias=False)
+
+    def embed(self, tokens: torch.Tensor) -> torch.Tensor:
+        """`(B,T)` tokens -> `(B,T,width)`; bins also by the Fourier features of their centres."""
+        x = self.token_embedding(tokens)
+        if not self.config.grounded:
+            return x
+        is_bin = tokens < BINS
+        centres = (tokens.clamp(max=BINS - 1).to(x.dtype) + 0.5) / BINS - 0.5
+        return x + self.coordinate(fourier_features(centres[..., None], self.frequencies)) * is_bin[..., None]
 
     def decode(self, x: torch.Tensor, start: int, caches: list[dict] | None = None) -> torch.Tensor:
         """Logits for embedded inputs `x` placed at sequence positions `start...`."""
@@ -64,7 +80,7 @@ class SkeletonTransformer(nn.Module):
     def forward(self, points: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
         """Mean cross-entropy of `tokens` (`(B,T)`, starting with <bos>, padded with <pad>)."""
         shape = self.encoder(points)
-        logits = self.decode(torch.cat([shape, self.token_embedding(tokens)], dim=1), 0)
+        logits = self.decode(torch.cat([shape, self.embed(tokens)], dim=1), 0)
         # The output at <bos> and each bone token predicts the token after it.
         predicted = logits[:, shape.shape[1] : -1]
         return F.cross_entropy(predicted.reshape(-1, VOCAB_SIZE), tokens[:, 1:].reshape(-1), ignore_index=PAD)
@@ -85,7 +101,7 @@ class SkeletonTransformer(nn.Module):
         """
         caches = [{} for _ in self.blocks]
         shape = self.encoder(points[None])
-        start = self.token_embedding(torch.tensor([[BOS]], device=points.device))
+        start = self.embed(torch.tensor([[BOS]], device=points.device))
         logits = self.decode(torch.cat([shape, start], dim=1), 0, caches)[0, -1]
         tokens: list[int] = []
         position = shape.shape[1] + 1
@@ -97,7 +113,7 @@ class SkeletonTransformer(nn.Module):
             if token == EOS:
                 break
             tokens.append(token)
-            step = self.token_embedding(torch.tensor([[token]], device=points.device))
+            step = self.embed(torch.tensor([[token]], device=points.device))
             logits = self.decode(step, position, caches)[0, -1]
             position += 1
         return tokens
