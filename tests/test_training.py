@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from rigcli.training import TrainConfig, learning_rate, train
+from rigcli.errors import RigcliError
+from rigcli.training import TrainConfig, learning_rate, read_checkpoint, train
 
 
 class Regression(torch.nn.Module):
@@ -99,3 +100,11 @@ def test_fine_tuning_may_add_parameters_but_must_fit_every_one_it_loads(tmp_path
     with pytest.raises(ValueError, match="extra.weight"):
         train(Regression(), {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "narrow",
               init=tmp_path / "second" / "last.pt")
+
+
+def test_a_checkpoint_of_another_kind_is_refused_in_one_line(tmp_path: Path) -> None:
+    trained = train_run(tmp_path / "run")
+    weights, config = read_checkpoint(tmp_path / "run" / "last.pt", "test")
+    assert config == {} and torch.equal(weights["linear.weight"], trained.linear.weight)
+    with pytest.raises(RigcliError, match="is a test checkpoint, not a skeleton one"):
+        read_checkpoint(tmp_path / "run" / "last.pt", "skeleton")

@@ -18,7 +18,7 @@ from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
-from rigcli.training import TrainConfig
+from rigcli.training import TrainConfig, read_checkpoint
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 
@@ -79,7 +79,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
     if init is not None:
-        sizes = checkpoint_sizes(init)
+        sizes = read_checkpoint(init, "skeleton")[1]
         sizes.pop("ordering")
         model_config = SkeletonModelConfig(**{**sizes, "grounded": grounded or sizes.get("grounded", False)})
     else:
@@ -110,18 +110,11 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
     from rigcli.skinning.train import train_skinning
 
     if init is not None:
-        model_config = SkinningModelConfig(**checkpoint_sizes(init))
+        model_config = SkinningModelConfig(**read_checkpoint(init, "skinning")[1])
     else:
         model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
     train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
                    max_samples=max_samples, queries=queries, workers=workers, init=init)
-
-
-def checkpoint_sizes(checkpoint: Path) -> dict:
-    """The model config a checkpoint was trained with, less its `kind`."""
-    sizes = dict(torch.load(checkpoint, map_location="cpu", weights_only=False)["model_config"])
-    sizes.pop("kind")
-    return sizes
 
 
 @command.command()

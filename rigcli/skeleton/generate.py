@@ -15,6 +15,7 @@ from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.tokens import decode
+from rigcli.training import read_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
 
@@ -25,12 +26,10 @@ def weights_path(ordering: str) -> Path:
 
 def load_model(path: str | os.PathLike) -> tuple[SkeletonTransformer, str]:
     """The model and its ordering from a checkpoint (config inside; optimizer state ignored)."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    config = dict(state["model_config"])
-    config.pop("kind")
+    weights, config = read_checkpoint(path, "skeleton")
     ordering = config.pop("ordering")
     model = SkeletonTransformer(SkeletonModelConfig(**config))
-    model.load_state_dict(state["model"])
+    model.load_state_dict(weights)
     return model.eval(), ordering
 
 

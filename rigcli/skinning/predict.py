@@ -16,6 +16,7 @@ from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig, nearest_points
 from rigcli.skinning.parts import part_features
+from rigcli.training import read_checkpoint
 
 log = logging.getLogger("rigcli")
 
@@ -62,11 +63,9 @@ def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
 
 def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
     """The denoiser from a checkpoint (its config inside; optimizer state ignored)."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    config = dict(state["model_config"])
-    config.pop("kind")
+    weights, config = read_checkpoint(path, "skinning")
     model = SkinningDenoiser(SkinningModelConfig(**config))
-    model.load_state_dict(state["model"])
+    model.load_state_dict(weights)
     return model.eval()
 
 
