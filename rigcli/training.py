@@ -89,8 +89,8 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     with log_file(out / "train.log"):
         if init is not None and not (out / "last.pt").exists():
-            state = torch.load(init, map_location="cpu", weights_only=False)["model"]
-            missing, unexpected = model.load_state_dict(state, strict=False)
+            weights, _ = read_checkpoint(init, model_config["kind"])
+            missing, unexpected = model.load_state_dict(weights, strict=False)
             if unexpected:
                 raise ValueError(f"{init} has parameters this model lacks: {', '.join(unexpected)}")
             if missing:

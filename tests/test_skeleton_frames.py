@@ -10,7 +10,7 @@ from rigcli.data.build import unit_cube_sample
 from rigcli.data.synth.generate import generate
 from rigcli.eval.skeleton import cd_j2j
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame, turn_about_vertical
 from rigcli.skeleton.generate import generate_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.train import Example, augment, make_batch
@@ -44,12 +44,6 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
     # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
     assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
     assert len(skeleton) == len(rig.skeleton)
-
-
-
-def turn_about_vertical(degrees: float) -> np.ndarray:
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def test_augmentation_turns_points_and_joints_together_within_the_bound() -> None:

@@ -20,3 +20,9 @@ def from_paper_frame(points: np.ndarray) -> np.ndarray:
     """The inverse of `to_paper_frame`."""
     points = np.asarray(points, np.float64)
     return (points.reshape(*points.shape[:-1], -1, 3) @ Y_UP_TO_PAPER).reshape(points.shape)
+
+
+def turn_about_vertical(degrees: float) -> np.ndarray:
+    """The `(3,3)` rotation by `degrees` about the paper frame's vertical (z)."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -17,7 +17,7 @@ from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
 from rigcli.errors import SkeletonError
 from rigcli.rig import Skeleton
-from rigcli.skeleton.frames import to_paper_frame
+from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.generate import tokens_to_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.tokens import PAD, encode, with_markers
@@ -44,9 +44,7 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
             max_turn: float = 180.0) -> tuple[np.ndarray, np.ndarray]:
     """Turn about the vertical (z) by up to `max_turn` degrees either way, refit to the unit cube,
     then shrink and shift inside it."""
-    angle = np.radians(rng.uniform(-max_turn, max_turn))
-    c, s = np.cos(angle), np.sin(angle)
-    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    turn = turn_about_vertical(rng.uniform(-max_turn, max_turn))
     xyz, normals, joints = points[:, :3] @ turn.T, points[:, 3:] @ turn.T, joints @ turn.T
     low, high = xyz.min(axis=0), xyz.max(axis=0)
     scale = rng.uniform(0.8, 1.0) / (high - low).max()
