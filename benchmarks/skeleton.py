@@ -3,7 +3,7 @@
     python benchmarks/skeleton.py [--model weights/skeleton_spatial.pt] [--data ../shared/data/rigged]
 
 Per model: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its `_rig.txt`,
-point preparation and encoder time, decoding speed in tokens per second, and the process's
+point (and prior) preparation and encoder time, decoding speed in tokens per second, and the process's
 peak resident memory at the end.
 """
 
@@ -25,10 +25,9 @@ from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Skeleton
-from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
-from rigcli.skeleton.generate import load_model, tokens_to_skeleton, weights_path
+from rigcli.skeleton.frames import from_paper_frame
+from rigcli.skeleton.generate import load_model, model_inputs, tokens_to_skeleton, weights_path
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -49,13 +48,13 @@ def main() -> None:
         truth, _ = read_rignet(rig_path)
         # The greedy path of `generate_skeleton`, stage by stage, so each stage can be timed.
         start = time.perf_counter()
-        points, cube = prepare_points(mesh.vertices, mesh.faces, count=model.config.points)
-        cloud = to_paper_frame(points)
+        cloud, prior, cube = model_inputs(mesh, model)
         inputs = torch.tensor(cloud, dtype=torch.float32)
+        prior = None if prior is None else torch.tensor(prior, dtype=torch.float32)
         prepared = time.perf_counter()
-        model.encoder(inputs[None])
+        model.condition(inputs[None], None if prior is None else prior[None])
         encoded = time.perf_counter()
-        tokens = model.generate(inputs)
+        tokens = model.generate(inputs, prior)
         decoded = time.perf_counter()
         try:
             skeleton = tokens_to_skeleton(tokens, ordering, cloud)

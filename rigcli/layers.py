@@ -135,13 +135,16 @@ class ShapeEncoder(nn.Module):
         self.refine = nn.ModuleList(Block(width, heads) for _ in range(layers))
         self.norm = nn.LayerNorm(width)
 
-    def forward(self, points: torch.Tensor) -> torch.Tensor:
+    def forward(self, points: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
+        """`extra` `(B,E,width)`: more queries read alongside the learned ones; their `E` tokens come last."""
         xyz, normals = points[..., :3], points[..., 3:6]
         features = self.embed(torch.cat([xyz, normals, fourier_features(xyz, self.frequencies)], dim=-1))
         queries = self.queries.expand(len(points), -1, -1)
         if self.anchor is not None:
             anchors = farthest_points(xyz, len(self.queries))
             queries = queries + self.anchor(features[torch.arange(len(points), device=points.device)[:, None], anchors])
+        if extra is not None:
+            queries = torch.cat([queries, extra], dim=1)
         latents = self.read(queries, context=features)
         for block in self.refine:
             latents = block(latents)

@@ -1,27 +1,39 @@
 """The skeleton transformer: its KV cache matches a full pass, a tiny model learns one skeleton, and
-grounding added to a trained model starts from that model's function."""
+grounding added to a trained model starts from that model's function; the curve-skeleton prior a
+guided model reads."""
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from rigcli.eval.skeleton import cd_j2j
+from rigcli.io.mesh import load_mesh
 from rigcli.layers import farthest_points
 from rigcli.rig import Skeleton
+from rigcli.skeleton.generate import model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
+from rigcli.skeleton.prior import prior_bones
+from rigcli.skeleton.train import Example, make_batch
 from rigcli.skeleton.tokens import decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
                            fourier_frequencies=4, max_bones=10)
 TINY_GROUNDED = dataclasses.replace(TINY, grounded=True)
+TINY_GUIDED = dataclasses.replace(TINY, grounded=True, prior_bones=6)
+CONFIGS = pytest.mark.parametrize("config", [TINY, TINY_GROUNDED, TINY_GUIDED], ids=["plain", "grounded", "guided"])
 
 
-@pytest.mark.parametrize("config", [TINY, TINY_GROUNDED], ids=["plain", "grounded"])
+def random_prior(config: SkeletonModelConfig, batch: int = 1) -> torch.Tensor | None:
+    return torch.rand(batch, config.prior_bones, 6) - 0.5 if config.prior_bones else None
+
+
+@CONFIGS
 def test_kv_cache_gives_the_same_logits_as_a_full_pass(config: SkeletonModelConfig) -> None:
     torch.manual_seed(0)
     model = SkeletonTransformer(config).eval()
@@ -30,14 +42,17 @@ def test_kv_cache_gives_the_same_logits_as_a_full_pass(config: SkeletonModelConf
             parameter.add_(0.05 * torch.randn_like(parameter))
     points = torch.rand(1, 256, 6) - 0.5
     tokens = torch.randint(0, 128, (1, 13))
-    shape = model.encoder(points)
-    full = model.decode(torch.cat([shape, model.embed(tokens)], dim=1), 0)
+    shape, prior = model.condition(points, random_prior(config))
+    bones = None if prior is None else prior.bones
+    full = model.decode(torch.cat([shape, model.embed(tokens)], dim=1), 0, unplaced=bones)[:, -tokens.shape[1] :]
     caches = [{} for _ in model.blocks]
-    prefix = model.decode(torch.cat([shape, model.embed(tokens[:, :1])], dim=1), 0, caches)
-    steps = [prefix[:, -1]]
+    steps = [model.decode(torch.cat([shape, model.embed(tokens[:, :1])], dim=1), 0, caches, bones)[:, -1:]]
     for i in range(1, tokens.shape[1]):
-        steps.append(model.decode(model.embed(tokens[:, i : i + 1]), shape.shape[1] + i, caches)[:, -1])
-    assert torch.allclose(torch.stack(steps, dim=1), full[:, shape.shape[1] - 1 + 1 :], atol=1e-5)
+        steps.append(model.decode(model.embed(tokens[:, i : i + 1]), shape.shape[1] + i, caches))
+    assert torch.allclose(torch.cat(steps, dim=1), full, atol=1e-5)
+    # Step i predicts bone token i, whatever the length of the call it is in.
+    one_by_one = torch.cat([model.log_probs(step, i, prior) for i, step in enumerate(steps)], dim=1)
+    assert torch.allclose(one_by_one, model.log_probs(full, 0, prior), atol=1e-4)
 
 
 def test_grounding_added_to_a_trained_model_starts_from_its_function() -> None:
@@ -65,7 +80,7 @@ def test_farthest_points_spread_over_the_cloud() -> None:
     assert spread > 2 * torch.pdist(cloud[0, :16]).min()
 
 
-@pytest.mark.parametrize("config", [TINY, TINY_GROUNDED], ids=["plain", "grounded"])
+@CONFIGS
 def test_tiny_model_overfits_one_skeleton(config: SkeletonModelConfig) -> None:
     torch.manual_seed(0)
     # Joints on bin centres, so the only error left is the model's.
@@ -73,15 +88,59 @@ def test_tiny_model_overfits_one_skeleton(config: SkeletonModelConfig) -> None:
     skeleton = Skeleton(joints, [-1, 0, 1, 1, 1], ["hips", "spine", "head", "arm_l", "arm_r"])
     tokens = torch.tensor(with_markers(encode(skeleton, "hier")))[None]
     points = torch.rand(1, 256, 6) - 0.5
+    prior = random_prior(config)
     model = SkeletonTransformer(config)
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
     for _ in range(150):
-        loss = model(points, tokens)
+        loss = model(points, tokens, prior)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     assert loss.item() < 0.05
-    joints, bones = decode(model.eval().generate(points[0]))
+    joints, bones = decode(model.eval().generate(points[0], None if prior is None else prior[0]))
     generated = postprocess(joints, bones, root=0)
     assert 100 * cd_j2j(generated, skeleton) < 0.5
     assert len(generated) == len(skeleton)
+
+
+def five_joints() -> Skeleton:
+    joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [-0.25, 0, 0.1], [0.4, 0, 0.1]])
+    return Skeleton(joints, [-1, 0, 1, 1, 1], ["hips", "spine", "head", "arm_l", "arm_r"])
+
+
+def test_the_prior_keeps_the_longest_bones_and_repeats_a_short_skeleton() -> None:
+    skeleton = five_joints()
+    longest = prior_bones(skeleton, 2)
+    assert np.allclose(longest, [[0, 0, 0, 0.4, 0, 0.1], [0, 0, -0.3, 0, 0, 0]])  # parent end first
+    repeated = prior_bones(skeleton, 9)
+    bones = {tuple(row) for row in np.hstack([skeleton.joints[skeleton.bones[:, 0]], skeleton.joints[skeleton.bones[:, 1]]])}
+    assert len(repeated) == 9 and {tuple(row) for row in repeated} == bones
+    single = Skeleton(np.array([[0.1, 0.2, 0.3]]), [-1], ["root"])
+    assert np.allclose(prior_bones(single, 3), [0.1, 0.2, 0.3, 0.1, 0.2, 0.3])
+
+
+def test_a_training_batch_moves_the_prior_with_the_shape() -> None:
+    skeleton = five_joints()  # taken as Y-up, as shards are
+    cloud = np.hstack([np.random.default_rng(0).uniform(-0.5, 0.5, (200, 3)), np.tile([0.0, 1.0, 0.0], (200, 1))])
+    example = Example(cloud, skeleton, "five", prior_bones(skeleton, 4))
+    points, tokens, prior = make_batch([example], "spatial", 64, augmented=True)(torch.Generator().manual_seed(1), 3)
+    assert points.shape == (3, 64, 6) and prior.shape == (3, 4, 6)
+    for row, bones in zip(tokens, prior):
+        joints, _ = decode([int(t) for t in row[1:] if t < 128])
+        # Every prior bone end is the skeleton's joint, turned, scaled and shifted with it: within half a bin.
+        gaps = np.linalg.norm(bones.reshape(-1, 1, 3).numpy() - joints[None], axis=2).min(axis=1)
+        assert gaps.max() < 0.5 * np.sqrt(3) / 128 + 1e-6
+    assert not torch.allclose(prior[0], prior[1])  # and the augmentation did move it
+
+
+def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:
+    mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
+    cloud, prior, _ = model_inputs(mesh, SkeletonTransformer(dataclasses.replace(TINY, points=2048, prior_bones=16)))
+    assert cloud.shape == (2048, 6) and prior.shape == (16, 6)
+    ends = prior.reshape(-1, 3)
+    # The curve skeleton runs inside the solid: among the points, not beside them. The mannequin
+    # stands on z, the paper's vertical, so its prior must too.
+    assert (ends >= cloud[:, :3].min(axis=0) - 0.01).all() and (ends <= cloud[:, :3].max(axis=0) + 0.01).all()
+    assert np.ptp(ends[:, 2]) > 0.6
+    nearest = np.linalg.norm(ends[:, None] - cloud[None, :, :3], axis=2).min(axis=1)
+    assert nearest.max() < 0.1

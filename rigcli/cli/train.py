@@ -72,20 +72,24 @@ def command() -> None:
 @click.option("--grounded", is_flag=True,
               help="Anchor shape tokens at surface points and embed bins by their coordinate "
                    "(added to an --init model that lacks them).")
+@click.option("--prior-bones", type=click.IntRange(min=0),
+              help="Guide the model with this many bones of the curve skeleton beside the points "
+                   "(added to an --init model that lacks them) [default: 0, or the --init model's].")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, max_turn: float, grounded: bool, **train_options) -> None:
+             init: Path | None, max_turn: float, grounded: bool, prior_bones: int | None, **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
     if init is not None:
         sizes = read_checkpoint(init, "skeleton")[1]
         sizes.pop("ordering")
-        model_config = SkeletonModelConfig(**{**sizes, "grounded": grounded or sizes.get("grounded", False)})
+        model_config = SkeletonModelConfig(**{**sizes, "grounded": grounded or sizes.get("grounded", False),
+                                              "prior_bones": sizes.get("prior_bones", 0) if prior_bones is None else prior_bones})
     else:
         model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
                                            encoder_layers=encoder_layers, decoder_layers=decoder_layers,
-                                           grounded=grounded)
+                                           grounded=grounded, prior_bones=prior_bones or 0)
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
                    exclude=exclude_prefix, init=init, max_turn=max_turn)

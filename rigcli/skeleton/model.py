@@ -4,6 +4,10 @@ Shape encoder (as Michelangelo / 3DShape2VecSet): Fourier-embedded points with n
 learned latent queries through cross-attention, refined by self-attention. Decoder (OPT-like):
 learned positions, pre-LayerNorm blocks, causal scaled-dot-product attention, a KV cache for
 generation. The sequence is [shape tokens] <bos> bone tokens... <eos>.
+
+A guided model (`prior_bones` > 0) also reads the curve skeleton's bones (prior.py): each becomes a
+query of the shape encoder beside the learned ones, its encoded token goes before the sequence
+without a position (the prior's bones are a set), and a copy head can point at the bones' ends.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ class SkeletonModelConfig:
     # Grounding (off in the first shipped models): shape tokens anchored at surface points, and
     # each bin token's embedding told its coordinate, so neighbouring bins start out alike.
     grounded: bool = False
+    # Guidance (off unless set): the number of curve-skeleton bones the model reads beside the points.
+    prior_bones: int = 0
 
     @property
     def max_sequence(self) -> int:
@@ -55,6 +61,9 @@ class SkeletonTransformer(nn.Module):
             self.register_buffer("frequencies", fourier_frequencies(config.fourier_frequencies))
             self.coordinate = nn.Linear(2 * config.fourier_frequencies, config.width, bias=False)
             nn.init.zeros_(self.coordinate.weight)  # as the encoder's anchors: fine-tuning starts where it was
+        if config.prior_bones:
+            self.prior = nn.Linear(2 * (3 + 6 * config.fourier_frequencies), config.width)
+            self.copy = CopyHead(config.width, config.fourier_frequencies)
         self.position_embedding = nn.Embedding(config.max_sequence, config.width)
         self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.decoder_layers))
         self.norm = nn.LayerNorm(config.width)
@@ -69,54 +78,131 @@ class SkeletonTransformer(nn.Module):
         centres = (tokens.clamp(max=BINS - 1).to(x.dtype) + 0.5) / BINS - 0.5
         return x + self.coordinate(fourier_features(centres[..., None], self.frequencies)) * is_bin[..., None]
 
-    def decode(self, x: torch.Tensor, start: int, caches: list[dict] | None = None) -> torch.Tensor:
-        """Logits for embedded inputs `x` placed at sequence positions `start...`."""
+    def condition(self, points: torch.Tensor, prior: torch.Tensor | None = None) -> tuple[torch.Tensor, Prior | None]:
+        """Shape tokens `(B,S,width)` of `points` `(B,N,6)` and, for a guided model, the encoded
+        `prior` bones `(B,prior_bones,6)` (parent, then child joint)."""
+        if not self.config.prior_bones:
+            return self.encoder(points), None
+        frequencies = self.encoder.frequencies
+        bones = self.prior(torch.cat([prior, fourier_features(prior[..., :3], frequencies),
+                                      fourier_features(prior[..., 3:], frequencies)], dim=-1))
+        latents = self.encoder(points, extra=bones)
+        bones = latents[:, self.config.shape_tokens :]
+        return latents[:, : self.config.shape_tokens], Prior(bones, *self.copy.sources(bones, prior, frequencies))
+
+    def decode(self, x: torch.Tensor, start: int, caches: list[dict] | None = None,
+               unplaced: torch.Tensor | None = None) -> torch.Tensor:
+        """Final hidden states for embedded inputs `x` placed at sequence positions `start...`,
+        after the `unplaced` tokens (the prior's bones, which have no position), whose states come first."""
         positions = torch.arange(start, start + x.shape[1], device=x.device)
         x = x + self.position_embedding(positions)
+        if unplaced is not None:
+            x = torch.cat([unplaced, x], dim=1)
         for i, block in enumerate(self.blocks):
             x = block(x, causal=True, cache=None if caches is None else caches[i])
-        return self.head(self.norm(x))
+        return self.norm(x)
 
-    def forward(self, points: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+    def log_probs(self, hidden: torch.Tensor, first: int, prior: Prior | None) -> torch.Tensor:
+        """`(B,T,VOCAB)` log-probabilities of the next tokens from `hidden` `(B,T,width)`, whose
+        first state predicts bone token number `first`; a guided model mixes in its copy head."""
+        log_probs = F.log_softmax(self.head(hidden).float(), dim=-1)
+        if prior is None:
+            return log_probs
+        return self.copy(hidden, log_probs, first, prior)
+
+    def forward(self, points: torch.Tensor, tokens: torch.Tensor, prior: torch.Tensor | None = None) -> torch.Tensor:
         """Mean cross-entropy of `tokens` (`(B,T)`, starting with <bos>, padded with <pad>)."""
-        shape = self.encoder(points)
-        logits = self.decode(torch.cat([shape, self.embed(tokens)], dim=1), 0)
-        # The output at <bos> and each bone token predicts the token after it.
-        predicted = logits[:, shape.shape[1] : -1]
-        return F.cross_entropy(predicted.reshape(-1, VOCAB_SIZE), tokens[:, 1:].reshape(-1), ignore_index=PAD)
+        shape, encoded = self.condition(points, prior)
+        hidden = self.decode(torch.cat([shape, self.embed(tokens)], dim=1), 0,
+                             unplaced=None if encoded is None else encoded.bones)
+        # The state at <bos> and at each bone token predicts the token after it.
+        log_probs = self.log_probs(hidden[:, hidden.shape[1] - tokens.shape[1] : -1], 0, encoded)
+        return F.nll_loss(log_probs.reshape(-1, VOCAB_SIZE), tokens[:, 1:].reshape(-1), ignore_index=PAD)
 
     @torch.no_grad()
     def generate(
         self,
         points: torch.Tensor,
+        prior: torch.Tensor | None = None,
         temperature: float = 0.0,
         top_k: int = 0,
         top_p: float = 1.0,
         generator: torch.Generator | None = None,
     ) -> list[int]:
-        """Bone tokens for one point cloud `(N,6)`: greedy when `temperature` is 0, else sampled.
+        """Bone tokens for one point cloud `(N,6)` (and a guided model's `(prior_bones,6)` prior):
+        greedy when `temperature` is 0, else sampled.
 
         Only well-formed sequences can come out: <eos> is allowed only between bones, and the
         sequence stops at <eos> or after `max_bones` bones.
         """
         caches = [{} for _ in self.blocks]
-        shape = self.encoder(points[None])
+        shape, encoded = self.condition(points[None], None if prior is None else prior[None])
         start = self.embed(torch.tensor([[BOS]], device=points.device))
-        logits = self.decode(torch.cat([shape, start], dim=1), 0, caches)[0, -1]
+        hidden = self.decode(torch.cat([shape, start], dim=1), 0, caches, None if encoded is None else encoded.bones)
         tokens: list[int] = []
         position = shape.shape[1] + 1
         while len(tokens) < TOKENS_PER_BONE * self.config.max_bones:
-            allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=logits.device)
+            log_probs = self.log_probs(hidden[:, -1:], len(tokens), encoded)[0, -1]
+            allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
             allowed[:BINS] = True
             allowed[EOS] = len(tokens) % TOKENS_PER_BONE == 0 and len(tokens) > 0
-            token = pick(logits.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
+            token = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
             if token == EOS:
                 break
             tokens.append(token)
-            step = self.embed(torch.tensor([[token]], device=points.device))
-            logits = self.decode(step, position, caches)[0, -1]
+            hidden = self.decode(self.embed(torch.tensor([[token]], device=points.device)), position, caches)
             position += 1
         return tokens
+
+
+@dataclass
+class Prior:
+    """A guided model's encoded prior: bone tokens `(B,K,width)` for the decoder, and for the copy
+    head each bone end's key `(B,2K,width)` and coordinate bins `(B,2K,3)`."""
+
+    bones: torch.Tensor
+    keys: torch.Tensor
+    bins: torch.Tensor
+
+
+class CopyHead(nn.Module):
+    """A pointer to the prior's bone ends (as pointer-generator networks copy words): each step
+    attends over the ends, and the attention, spread over a few bins around each end's coordinate
+    on the axis being predicted, is mixed with the decoder's own distribution by a learned gate.
+
+    The decoder alone learns only slowly to carry a coordinate from a prior token to the output; the
+    pointer makes "this joint sits near that curve-skeleton joint" one attention away.
+    """
+
+    def __init__(self, width: int, frequencies: int, spread: float = 2.0) -> None:
+        super().__init__()
+        self.query = nn.Linear(width, width)
+        self.key = nn.Linear(width + 6 * frequencies, width)
+        self.gate = nn.Linear(width, 1)
+        nn.init.zeros_(self.gate.weight)
+        nn.init.constant_(self.gate.bias, -2.0)  # copy little at first: a fine-tune starts near its init
+        offsets = torch.arange(-3 * int(spread), 3 * int(spread) + 1, dtype=torch.float32)
+        kernel = torch.exp(-0.5 * (offsets / spread) ** 2)
+        self.register_buffer("kernel", (kernel / kernel.sum())[None, None], persistent=False)
+
+    def sources(self, bones: torch.Tensor, prior: torch.Tensor, frequencies: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Keys `(B,2K,width)` and coordinate bins `(B,2K,3)` of the `prior` `(B,K,6)` bones' ends."""
+        ends = torch.cat([prior[..., :3], prior[..., 3:]], dim=1)
+        keys = self.key(torch.cat([bones.repeat(1, 2, 1), fourier_features(ends, frequencies)], dim=-1))
+        return keys, ((ends + 0.5) * BINS).floor().clamp(0, BINS - 1).long()
+
+    def forward(self, hidden: torch.Tensor, log_probs: torch.Tensor, first: int, prior: Prior) -> torch.Tensor:
+        """`log_probs` `(B,T,VOCAB)` mixed with the copy distribution; step t predicts bone token
+        `first + t`, whose axis is its index modulo 3."""
+        attention = torch.softmax(self.query(hidden) @ prior.keys.transpose(1, 2) / math.sqrt(hidden.shape[-1]), dim=-1)
+        axes = torch.arange(first, first + hidden.shape[1], device=hidden.device) % 3
+        bins = prior.bins.permute(0, 2, 1)[:, axes]  # (B,T,2K): each end's bin on each step's axis
+        copied = torch.zeros(*hidden.shape[:2], BINS, device=hidden.device).scatter_add_(2, bins, attention.float())
+        copied = F.conv1d(copied.reshape(-1, 1, BINS), self.kernel, padding=self.kernel.shape[-1] // 2)
+        gate = torch.sigmoid(self.gate(hidden).float())
+        mixed_bins = torch.logaddexp(log_probs[..., :BINS] + torch.log1p(-gate),
+                                     copied.reshape(*hidden.shape[:2], BINS).clamp_min(1e-12).log() + gate.log())
+        return torch.cat([mixed_bins, log_probs[..., BINS:] + torch.log1p(-gate)], dim=-1)
 
 
 def pick(logits: torch.Tensor, temperature: float, top_k: int, top_p: float,

@@ -7,6 +7,9 @@ vertical, scale, shift), and become token sequences in the chosen ordering.
 
 from __future__ import annotations
 
+import itertools
+import logging
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,30 +23,57 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.generate import tokens_to_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
+from rigcli.skeleton.prior import geometric_prior
 from rigcli.skeleton.tokens import PAD, encode, with_markers
 from rigcli.training import TrainConfig, train
+
+log = logging.getLogger("rigcli")
 
 
 @dataclass(frozen=True)
 class Example:
-    """What the skeleton model learns from: a shard sample's points `(N,6)` and skeleton, in their
-    shared Y-up unit cube (the mesh and weights stay on disk: a few GB for a 6k-sample build)."""
+    """What the skeleton model learns from: a shard sample's points `(N,6)`, skeleton and, for a
+    guided model, prior bones `(prior_bones,6)`, in their shared Y-up unit cube (the mesh and
+    weights stay on disk: a few GB for a 6k-sample build)."""
 
     points: np.ndarray
     skeleton: Skeleton
     uuid: str
+    prior: np.ndarray | None = None
 
 
-def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton]:
-    """The example's points with normals `(N,6)` and skeleton, in the paper's Z-up unit cube."""
+def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton, np.ndarray | None]:
+    """The example's points with normals `(N,6)`, skeleton and prior, in the paper's Z-up unit cube."""
     skeleton = example.skeleton
-    return to_paper_frame(example.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names)
+    prior = None if example.prior is None else to_paper_frame(example.prior)
+    return (to_paper_frame(example.points), Skeleton(to_paper_frame(skeleton.joints), skeleton.parents, skeleton.names),
+            prior)
+
+
+def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bones: int, cache: Path) -> list[Example]:
+    """The usable samples under `data`, with their curve-skeleton priors when `prior_bones` > 0:
+    computed once (a tenth of a second a model, on two processes) and then read from `cache`."""
+    examples, meshes = [], []
+    for s in iter_samples(data):
+        if s.points is not None and len(s.rig.skeleton.bones) <= max_bones and not s.uuid.startswith(exclude):
+            examples.append(Example(s.points, s.rig.skeleton, s.uuid))
+            if prior_bones and not cache.exists():
+                meshes.append((s.rig.mesh.vertices, s.rig.mesh.faces))
+    if not prior_bones:
+        return examples
+    if not cache.exists():
+        log.info("computing curve-skeleton priors for %d samples", len(examples))
+        with ProcessPoolExecutor(2) as pool:
+            priors = pool.map(geometric_prior, *zip(*meshes), itertools.repeat(prior_bones), chunksize=8)
+            torch.save({e.uuid: p.astype(np.float32) for e, p in zip(examples, priors)}, cache)
+    priors = torch.load(cache, weights_only=False)
+    return [Example(e.points, e.skeleton, e.uuid, priors[e.uuid]) for e in examples]
 
 
 def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
             max_turn: float = 180.0) -> tuple[np.ndarray, np.ndarray]:
     """Turn about the vertical (z) by up to `max_turn` degrees either way, refit to the unit cube,
-    then shrink and shift inside it."""
+    then shrink and shift inside it. `joints` `(..., 3)` are any points that move with the shape."""
     turn = turn_about_vertical(rng.uniform(-max_turn, max_turn))
     xyz, normals, joints = points[:, :3] @ turn.T, points[:, 3:] @ turn.T, joints @ turn.T
     low, high = xyz.min(axis=0), xyz.max(axis=0)
@@ -54,23 +84,28 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
 
 
 def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool, max_turn: float = 180.0):
-    """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator."""
+    """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator, and
+    `prior (B,prior_bones,6)` after them when the examples have priors."""
 
-    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
-        points, sequences = [], []
+        points, sequences, priors = [], [], []
         for index in rng.integers(0, len(samples), size=size):
-            cloud, skeleton = paper_frame(samples[index])
+            cloud, skeleton, prior = paper_frame(samples[index])
             cloud = cloud[rng.choice(len(cloud), size=point_count, replace=False)]
-            joints = skeleton.joints
+            # The joints, then the prior's bone ends: they move with the cloud.
+            moving = skeleton.joints if prior is None else np.vstack([skeleton.joints, prior.reshape(-1, 3)])
             if augmented:
-                cloud, joints = augment(cloud, joints, rng, max_turn)
+                cloud, moving = augment(cloud, moving, rng, max_turn)
             points.append(cloud)
+            joints = moving[: len(skeleton)]
             sequences.append(with_markers(encode(Skeleton(joints, skeleton.parents, skeleton.names), ordering)))
+            priors.append(moving[len(skeleton) :].reshape(-1, 6))
         tokens = np.full((size, max(map(len, sequences))), PAD)
         for row, sequence in zip(tokens, sequences):
             row[: len(sequence)] = sequence
-        return torch.tensor(np.stack(points), dtype=torch.float32), torch.tensor(tokens)
+        inputs = torch.tensor(np.stack(points), dtype=torch.float32), torch.tensor(tokens)
+        return inputs if samples[0].prior is None else (*inputs, torch.tensor(np.stack(priors), dtype=torch.float32))
 
     return batch
 
@@ -87,8 +122,9 @@ def validation(samples: list[Example], ordering: str, point_count: int, generate
         scores = {"loss": float(np.mean(losses)) if losses else float("nan")}
         distances, failed = [], 0
         for sample in samples[:generated]:
-            cloud, truth = paper_frame(sample)
-            tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device))
+            cloud, truth, prior = paper_frame(sample)
+            prior = None if prior is None else torch.tensor(prior, dtype=torch.float32, device=device)
+            tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device), prior)
             try:
                 predicted = tokens_to_skeleton(tokens, ordering, cloud)
             except SkeletonError:
@@ -120,10 +156,9 @@ def train_skeleton(
     returns the last checkpoint. `init` starts from another checkpoint's weights (of the same
     config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer.
     `max_turn` bounds the augmentation's turn about the vertical, in degrees."""
-    samples = [
-        Example(s.points, s.rig.skeleton, s.uuid) for s in iter_samples(data)
-        if s.points is not None and len(s.rig.skeleton.bones) <= model_config.max_bones and not s.uuid.startswith(exclude)
-    ]
+    out.mkdir(parents=True, exist_ok=True)
+    samples = load_examples(data, model_config.max_bones, exclude, model_config.prior_bones,
+                            out / f"priors_{model_config.prior_bones}.pt")
     held_out = [s for s in samples if is_held_out(s.uuid, validation_percent)]
     training = [s for s in samples if not is_held_out(s.uuid, validation_percent)]
     if not training:
