@@ -174,14 +174,15 @@ class CopyHead(nn.Module):
     pointer makes "this joint sits near that curve-skeleton joint" one attention away.
     """
 
-    def __init__(self, width: int, frequencies: int, spread: float = 2.0) -> None:
+    def __init__(self, width: int, frequencies: int, spread: int = 2) -> None:
+        """`spread`: the standard deviation, in bins, of the bump put around each end's coordinate."""
         super().__init__()
         self.query = nn.Linear(width, width)
         self.key = nn.Linear(width + 6 * frequencies, width)
         self.gate = nn.Linear(width, 1)
         nn.init.zeros_(self.gate.weight)
         nn.init.constant_(self.gate.bias, -2.0)  # copy little at first: a fine-tune starts near its init
-        offsets = torch.arange(-3 * int(spread), 3 * int(spread) + 1, dtype=torch.float32)
+        offsets = torch.arange(-3 * spread, 3 * spread + 1, dtype=torch.float32)
         kernel = torch.exp(-0.5 * (offsets / spread) ** 2)
         self.register_buffer("kernel", (kernel / kernel.sum())[None, None], persistent=False)
 
