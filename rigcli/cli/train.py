@@ -84,8 +84,12 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
     if init is not None:
         sizes = read_checkpoint(init, "skeleton")[1]
         sizes.pop("ordering")
-        model_config = SkeletonModelConfig(**{**sizes, "grounded": grounded or sizes.get("grounded", False),
-                                              "prior_bones": sizes.get("prior_bones", 0) if prior_bones is None else prior_bones})
+        # The flags add grounding or guidance to the --init model's sizes; unset, they keep its own.
+        if grounded:
+            sizes["grounded"] = True
+        if prior_bones is not None:
+            sizes["prior_bones"] = prior_bones
+        model_config = SkeletonModelConfig(**sizes)
     else:
         model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
                                            encoder_layers=encoder_layers, decoder_layers=decoder_layers,

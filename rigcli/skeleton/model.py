@@ -201,9 +201,10 @@ class CopyHead(nn.Module):
         copied = torch.zeros(*hidden.shape[:2], BINS, device=hidden.device).scatter_add_(2, bins, attention.float())
         copied = F.conv1d(copied.reshape(-1, 1, BINS), self.kernel, padding=self.kernel.shape[-1] // 2)
         gate = torch.sigmoid(self.gate(hidden).float())
-        mixed_bins = torch.logaddexp(log_probs[..., :BINS] + torch.log1p(-gate),
+        generated = log_probs + torch.log1p(-gate)  # the decoder's share of every token
+        mixed_bins = torch.logaddexp(generated[..., :BINS],
                                      copied.reshape(*hidden.shape[:2], BINS).clamp_min(1e-12).log() + gate.log())
-        return torch.cat([mixed_bins, log_probs[..., BINS:] + torch.log1p(-gate)], dim=-1)
+        return torch.cat([mixed_bins, generated[..., BINS:]], dim=-1)
 
 
 def pick(logits: torch.Tensor, temperature: float, top_k: int, top_p: float,

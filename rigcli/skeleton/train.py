@@ -53,15 +53,16 @@ def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton, np.ndarray | No
 def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bones: int, cache: Path) -> list[Example]:
     """The usable samples under `data`, with their curve-skeleton priors when `prior_bones` > 0:
     computed once (a tenth of a second a model, on two processes) and then read from `cache`."""
+    compute = bool(prior_bones) and not cache.exists()
     examples, meshes = [], []
     for s in iter_samples(data):
         if s.points is not None and len(s.rig.skeleton.bones) <= max_bones and not s.uuid.startswith(exclude):
             examples.append(Example(s.points, s.rig.skeleton, s.uuid))
-            if prior_bones and not cache.exists():
+            if compute:
                 meshes.append((s.rig.mesh.vertices, s.rig.mesh.faces))
     if not prior_bones:
         return examples
-    if not cache.exists():
+    if compute:
         log.info("computing curve-skeleton priors for %d samples", len(examples))
         with ProcessPoolExecutor(2) as pool:
             priors = pool.map(geometric_prior, *zip(*meshes), itertools.repeat(prior_bones), chunksize=8)
