@@ -5,6 +5,7 @@ guided model reads."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import prior_bones
 from rigcli.skeleton.train import Example, make_batch
-from rigcli.skeleton.tokens import decode, dequantize, encode, quantize, with_markers
+from rigcli.skeleton.tokens import BOS, decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
                            fourier_frequencies=4, max_bones=10)
@@ -50,9 +51,9 @@ def test_kv_cache_gives_the_same_logits_as_a_full_pass(config: SkeletonModelConf
     for i in range(1, tokens.shape[1]):
         steps.append(model.decode(model.embed(tokens[:, i : i + 1]), shape.shape[1] + i, caches))
     assert torch.allclose(torch.cat(steps, dim=1), full, atol=1e-5)
-    # Step i predicts bone token i, whatever the length of the call it is in.
-    one_by_one = torch.cat([model.log_probs(step, i, prior) for i, step in enumerate(steps)], dim=1)
-    assert torch.allclose(one_by_one, model.log_probs(full, 0, prior), atol=1e-4)
+    # Step i predicts bone token i from the inputs so far, whatever the length of the call it is in.
+    one_by_one = [model.log_probs(step, i, prior, tokens[:, : i + 1]) for i, step in enumerate(steps)]
+    assert torch.allclose(torch.cat(one_by_one, dim=1), model.log_probs(full, 0, prior, tokens), atol=1e-4)
 
 
 def test_grounding_added_to_a_trained_model_starts_from_its_function() -> None:
@@ -144,3 +145,20 @@ def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:
     assert np.ptp(ends[:, 2]) > 0.6
     nearest = np.linalg.norm(ends[:, None] - cloud[None, :, :3], axis=2).min(axis=1)
     assert nearest.max() < 0.1
+
+
+def test_the_copy_head_follows_the_coordinates_already_written() -> None:
+    model = SkeletonTransformer(TINY_GUIDED).eval()
+    copy = model.copy
+    with torch.no_grad():  # no learned preference and copy only: what is left is the distance match
+        copy.query.weight.zero_()
+        copy.query.bias.zero_()
+        copy.gate.bias.fill_(20.0)
+    prior = torch.tensor([[[-0.3, -0.2, -0.1, 0.3, 0.2, 0.4]] * 6])  # two ends, apart on every axis
+    _, encoded = model.condition(torch.rand(1, 256, 6) - 0.5, prior)
+    ends = quantize(prior[0, 0].reshape(2, 3).numpy())
+    uniform = torch.full((1, 2, 131), -math.log(131))
+    for end in ends:
+        inputs = torch.tensor([[BOS, *end[:2]]])  # this joint's x, then x and y, written
+        log_probs = copy(torch.zeros(1, 2, TINY_GUIDED.width), uniform, 1, encoded, inputs)
+        assert log_probs[0, 0, :128].argmax() == end[1] and log_probs[0, 1, :128].argmax() == end[2]

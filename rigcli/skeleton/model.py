@@ -102,13 +102,14 @@ class SkeletonTransformer(nn.Module):
             x = block(x, causal=True, cache=None if caches is None else caches[i])
         return self.norm(x)
 
-    def log_probs(self, hidden: torch.Tensor, first: int, prior: Prior | None) -> torch.Tensor:
+    def log_probs(self, hidden: torch.Tensor, first: int, prior: Prior | None, inputs: torch.Tensor) -> torch.Tensor:
         """`(B,T,VOCAB)` log-probabilities of the next tokens from `hidden` `(B,T,width)`, whose
-        first state predicts bone token number `first`; a guided model mixes in its copy head."""
+        first state predicts bone token number `first`; a guided model mixes in its copy head,
+        which reads the input tokens `inputs` (<bos> first)."""
         log_probs = F.log_softmax(self.head(hidden).float(), dim=-1)
         if prior is None:
             return log_probs
-        return self.copy(hidden, log_probs, first, prior)
+        return self.copy(hidden, log_probs, first, prior, inputs)
 
     def forward(self, points: torch.Tensor, tokens: torch.Tensor, prior: torch.Tensor | None = None) -> torch.Tensor:
         """Mean cross-entropy of `tokens` (`(B,T)`, starting with <bos>, padded with <pad>)."""
@@ -116,7 +117,7 @@ class SkeletonTransformer(nn.Module):
         hidden = self.decode(torch.cat([shape, self.embed(tokens)], dim=1), 0,
                              unplaced=None if encoded is None else encoded.bones)
         # The state at <bos> and at each bone token predicts the token after it.
-        log_probs = self.log_probs(hidden[:, hidden.shape[1] - tokens.shape[1] : -1], 0, encoded)
+        log_probs = self.log_probs(hidden[:, hidden.shape[1] - tokens.shape[1] : -1], 0, encoded, tokens)
         return F.nll_loss(log_probs.reshape(-1, VOCAB_SIZE), tokens[:, 1:].reshape(-1), ignore_index=PAD)
 
     @torch.no_grad()
@@ -142,7 +143,8 @@ class SkeletonTransformer(nn.Module):
         tokens: list[int] = []
         position = shape.shape[1] + 1
         while len(tokens) < TOKENS_PER_BONE * self.config.max_bones:
-            log_probs = self.log_probs(hidden[:, -1:], len(tokens), encoded)[0, -1]
+            inputs = torch.tensor([[BOS, *tokens]], device=points.device)
+            log_probs = self.log_probs(hidden[:, -1:], len(tokens), encoded, inputs)[0, -1]
             allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
             allowed[:BINS] = True
             allowed[EOS] = len(tokens) % TOKENS_PER_BONE == 0 and len(tokens) > 0
@@ -171,12 +173,16 @@ class CopyHead(nn.Module):
     on the axis being predicted, is mixed with the decoder's own distribution by a learned gate.
 
     The decoder alone learns only slowly to carry a coordinate from a prior token to the output; the
-    pointer makes "this joint sits near that curve-skeleton joint" one attention away.
+    pointer makes "this joint sits near that curve-skeleton joint" one attention away. Once a
+    joint's x (or x and y) is written, the attention is told how far each end lies from it, so the
+    learned part only has to pick the end for a joint's first coordinate.
     """
 
-    def __init__(self, width: int, frequencies: int, spread: int = 2) -> None:
-        """`spread`: the standard deviation, in bins, of the bump put around each end's coordinate."""
+    def __init__(self, width: int, frequencies: int, spread: int = 2, reach: int = 4) -> None:
+        """`spread`: the standard deviation, in bins, of the bump put around each end's coordinate;
+        `reach`: that of the Gaussian match between an end and the joint's coordinates written so far."""
         super().__init__()
+        self.reach = reach
         self.query = nn.Linear(width, width)
         self.key = nn.Linear(width + 6 * frequencies, width)
         self.gate = nn.Linear(width, 1)
@@ -192,11 +198,20 @@ class CopyHead(nn.Module):
         keys = self.key(torch.cat([bones.repeat(1, 2, 1), fourier_features(ends, frequencies)], dim=-1))
         return keys, ((ends + 0.5) * BINS).floor().clamp(0, BINS - 1).long()
 
-    def forward(self, hidden: torch.Tensor, log_probs: torch.Tensor, first: int, prior: Prior) -> torch.Tensor:
+    def forward(self, hidden: torch.Tensor, log_probs: torch.Tensor, first: int, prior: Prior,
+                inputs: torch.Tensor) -> torch.Tensor:
         """`log_probs` `(B,T,VOCAB)` mixed with the copy distribution; step t predicts bone token
-        `first + t`, whose axis is its index modulo 3."""
-        attention = torch.softmax(self.query(hidden) @ prior.keys.transpose(1, 2) / math.sqrt(hidden.shape[-1]), dim=-1)
-        axes = torch.arange(first, first + hidden.shape[1], device=hidden.device) % 3
+        `first + t`, whose axis is its index modulo 3. `inputs` are the decoder's input tokens,
+        <bos> first, so bone token i is `inputs[:, i + 1]`."""
+        steps = torch.arange(first, first + hidden.shape[1], device=hidden.device)
+        axes = steps % 3
+        match = self.query(hidden) @ prior.keys.transpose(1, 2) / math.sqrt(hidden.shape[-1])
+        for axis in range(2):  # the joint's coordinates already written on the axes before this step's
+            written = axes > axis
+            index = torch.where(written, steps - axes + axis + 1, 0).expand(len(inputs), -1)
+            offset = inputs.gather(1, index)[..., None] - prior.bins[:, None, :, axis]  # (B,T,2K), in bins
+            match = match - written[:, None] * 0.5 * (offset / self.reach) ** 2
+        attention = torch.softmax(match, dim=-1)
         bins = prior.bins.permute(0, 2, 1)[:, axes]  # (B,T,2K): each end's bin on each step's axis
         copied = torch.zeros(*hidden.shape[:2], BINS, device=hidden.device).scatter_add_(2, bins, attention.float())
         copied = F.conv1d(copied.reshape(-1, 1, BINS), self.kernel, padding=self.kernel.shape[-1] // 2)
