@@ -20,14 +20,14 @@ import torch
 from rich.console import Console
 from rich.table import Table
 
-from rigcli.errors import SkeletonError
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.generate import load_model, model_inputs, tokens_to_skeleton, weights_path
+from rigcli.pipeline import SAMPLES
+from rigcli.skeleton.generate import best_of, draw, load_model, model_inputs, prior_input, weights_path
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -36,6 +36,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", type=Path, default=weights_path("spatial"))
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--samples", type=int, default=SAMPLES,
+                        help="skeletons drawn side by side, the one nearest the curve skeleton kept; 1: greedy")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     model, ordering = load_model(args.model)
@@ -46,34 +48,32 @@ def main() -> None:
         name = rig_path.name[: -len("_rig.txt")]
         mesh = load_mesh(args.data / f"{name}.obj")
         truth, _ = read_rignet(rig_path)
-        # The greedy path of `generate_skeleton`, stage by stage, so each stage can be timed.
+        # The first attempt of `generate_skeleton`, stage by stage, so each stage can be timed.
         start = time.perf_counter()
-        cloud, prior, cube = model_inputs(mesh, model)
-        inputs = torch.tensor(cloud, dtype=torch.float32)
-        prior = None if prior is None else torch.tensor(prior, dtype=torch.float32)
+        cloud, curve, cube = model_inputs(mesh, model)
         prepared = time.perf_counter()
-        model.condition(inputs[None], None if prior is None else prior[None])
+        prior = prior_input(model, curve)
+        model.condition(torch.tensor(cloud, dtype=torch.float32)[None], None if prior is None else prior[None])
         encoded = time.perf_counter()
-        tokens = model.generate(inputs, prior)
+        sequences = draw(model, cloud, curve, args.samples, seed=0, greedy=args.samples == 1)
         decoded = time.perf_counter()
-        try:
-            skeleton = tokens_to_skeleton(tokens, ordering, cloud)
+        skeleton = best_of(sequences, ordering, cloud, curve)
+        if skeleton is None:
+            scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
+        else:
             skeleton = Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)
             scores = skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))
-        except SkeletonError:
-            scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
-            skeleton = None
         rows[name] = {
             **scores,
             "joints": len(skeleton) if skeleton else 0,
             "true_joints": len(truth),
             "prepare_s": prepared - start,
             "encoder_s": encoded - prepared,
-            "tokens_per_s": len(tokens) / max(decoded - encoded, 1e-9),
+            "tokens_per_s": sum(map(len, sequences)) / max(decoded - encoded, 1e-9),
             "total_s": time.perf_counter() - start,
         }
 
-    table = Table(title=f"{args.model.name} ({ordering}) on {args.data}")
+    table = Table(title=f"{args.model.name} ({ordering}), best of {args.samples}, on {args.data}")
     columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "prepare_s", "encoder_s", "tokens_per_s", "total_s"]
     table.add_column("model")
     for column in columns:

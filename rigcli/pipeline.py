@@ -18,6 +18,9 @@ if TYPE_CHECKING:
 
 SKINNINGS = ("diffusion", "prior")
 GENERATORS = ("transformer", "geometric")
+# Skeletons the transformer draws per mesh, the one nearest the curve skeleton kept: on data/rigged
+# the best of 8 scores CD-J2J 8.7 against 13.9 for the paper's greedy decoding (weights/README.md).
+SAMPLES = 8
 
 
 class ModelMissing(RigcliError):
@@ -33,6 +36,7 @@ class Rigger:
     seed: int = 0
     skinning: str = "diffusion"
     generator: str = "transformer"
+    samples: int = SAMPLES
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
@@ -61,7 +65,7 @@ class Rigger:
             return geometric_skeleton(mesh.vertices, mesh.faces)
         from rigcli.skeleton.generate import generate_skeleton
 
-        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed)
+        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed, self.samples)
 
     @cached_property
     def skeleton_model(self) -> SkeletonTransformer:

@@ -39,11 +39,12 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    skeleton = generate_skeleton(rig.mesh, model.eval(), "hier")
     cube = UnitCube.fit(rig.mesh.vertices)
-    # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
-    assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
-    assert len(skeleton) == len(rig.skeleton)
+    for samples in (1, 4):  # greedy, and the best of sampled skeletons
+        skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", samples=samples)
+        # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
+        assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
+        assert len(skeleton) == len(rig.skeleton)
 
 
 def test_augmentation_turns_points_and_joints_together_within_the_bound() -> None:

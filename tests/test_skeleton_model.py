@@ -16,7 +16,7 @@ from rigcli.eval.skeleton import cd_j2j
 from rigcli.io.mesh import load_mesh
 from rigcli.layers import farthest_points
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import model_inputs
+from rigcli.skeleton.generate import best_of, model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import prior_bones
@@ -98,7 +98,7 @@ def test_tiny_model_overfits_one_skeleton(config: SkeletonModelConfig) -> None:
         loss.backward()
         optimizer.step()
     assert loss.item() < 0.05
-    joints, bones = decode(model.eval().generate(points[0], None if prior is None else prior[0]))
+    joints, bones = decode(model.eval().generate(points[0], None if prior is None else prior[0])[0])
     generated = postprocess(joints, bones, root=0)
     assert 100 * cd_j2j(generated, skeleton) < 0.5
     assert len(generated) == len(skeleton)
@@ -136,7 +136,8 @@ def test_a_training_batch_moves_the_prior_with_the_shape() -> None:
 
 def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:
     mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
-    cloud, prior, _ = model_inputs(mesh, SkeletonTransformer(dataclasses.replace(TINY, points=2048, prior_bones=16)))
+    cloud, curve, _ = model_inputs(mesh, SkeletonTransformer(dataclasses.replace(TINY, points=2048)))
+    prior = prior_bones(curve, 16)
     assert cloud.shape == (2048, 6) and prior.shape == (16, 6)
     ends = prior.reshape(-1, 3)
     # The curve skeleton runs inside the solid: among the points, not beside them. The mannequin
@@ -145,6 +146,20 @@ def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:
     assert np.ptp(ends[:, 2]) > 0.6
     nearest = np.linalg.norm(ends[:, None] - cloud[None, :, :3], axis=2).min(axis=1)
     assert nearest.max() < 0.1
+
+
+def test_side_by_side_decoding_matches_one_at_a_time() -> None:
+    torch.manual_seed(0)
+    model = SkeletonTransformer(TINY_GUIDED).eval()
+    points, prior = torch.rand(256, 6) - 0.5, random_prior(TINY_GUIDED)[0]
+    greedy = model.generate(points, prior)
+    assert model.generate(points, prior, count=3) == greedy * 3
+    sampled = model.generate(points, prior, count=4, temperature=1.0, generator=torch.Generator().manual_seed(1))
+    assert sampled == model.generate(points, prior, count=4, temperature=1.0, generator=torch.Generator().manual_seed(1))
+    assert len({tuple(tokens) for tokens in sampled}) > 1
+    # Each row stops on its own: whole bones, at most max_bones of them, only bins.
+    for tokens in sampled:
+        assert len(tokens) % 6 == 0 and 0 < len(tokens) <= 6 * TINY_GUIDED.max_bones and max(tokens) < 128
 
 
 def test_the_copy_head_follows_the_coordinates_already_written() -> None:
@@ -162,3 +177,15 @@ def test_the_copy_head_follows_the_coordinates_already_written() -> None:
         inputs = torch.tensor([[BOS, *end[:2]]])  # this joint's x, then x and y, written
         log_probs = copy(torch.zeros(1, 2, TINY_GUIDED.width), uniform, 1, encoded, inputs)
         assert log_probs[0, 0, :128].argmax() == end[1] and log_probs[0, 1, :128].argmax() == end[2]
+
+
+def test_best_of_keeps_the_skeleton_nearest_the_curve_skeleton() -> None:
+    near = five_joints()
+    near = Skeleton(dequantize(quantize(near.joints)), near.parents, near.names)  # on bin centres
+    far = Skeleton(near.joints * 0.5 + 0.1, near.parents, near.names)
+    curve = Skeleton(near.joints + 0.01, near.parents, near.names)
+    cloud = np.zeros((8, 6))
+    sequences = [list(encode(far, "spatial")), [5, 5, 5, 5, 5, 5], list(encode(near, "spatial"))]
+    chosen = best_of(sequences, "spatial", cloud, curve)
+    assert 100 * cd_j2j(chosen, near) < 0.5
+    assert best_of([[5, 5, 5, 5, 5, 5]], "spatial", cloud, curve) is None

@@ -29,7 +29,7 @@ from rigcli.errors import RigcliError
 from rigcli.export.formats import FORMATS
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
-from rigcli.pipeline import GENERATORS, SKINNINGS, ModelMissing
+from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS, ModelMissing
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.workers import ProcessPool, RayMissing, RayPool
 
@@ -56,6 +56,9 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Skeleton model: spatial, or hier (root-first hierarchy).")
 @click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
               help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
+@click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
+              help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
+                   "1 decodes greedily, as the paper.")
 @click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
               help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it.")
 @click.option("--skeletons", type=click.Path(path_type=Path),
@@ -69,7 +72,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], ordering: str,
-            generator: str, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
+            generator: str, samples: int, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
@@ -84,7 +87,8 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
         raise RigcliError(f"no mesh files ({', '.join(SUPPORTED_EXTENSIONS)}) in {in_dir}{hint}")
     make_folder(out_dir)
     todo, results = triage(tasks, skip_existing)
-    settings = WorkerSettings(ordering, skinning=skinning, generator=generator, generate=skeletons is None)
+    settings = WorkerSettings(ordering, skinning=skinning, generator=generator, samples=samples,
+                              generate=skeletons is None)
     start = time.perf_counter()
     try:
         with progress(in_dir.resolve(), len(tasks), results) as show:

@@ -15,7 +15,7 @@ from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.pipeline import GENERATORS, SKINNINGS, ModelMissing, Rigger, check_overlap
+from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS, ModelMissing, Rigger, check_overlap
 from rigcli.rig import Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
 from rigcli.skeleton.tokens import ORDERINGS
@@ -38,6 +38,9 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--seed", default=0, show_default=True, help="Seed for point sampling and resampling.")
 @click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
               help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
+@click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
+              help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
+                   "1 decodes greedily, as the paper.")
 @click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
               help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
                    "(needs a trained weights/skinning.pt).")
@@ -50,7 +53,7 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            ordering: str, seed: int, generator: str, skinning: str, max_influences: int, demo_animation: bool, naming: str,
+            ordering: str, seed: int, generator: str, samples: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
@@ -69,7 +72,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()
     mesh = load_mesh(input_path)
-    rigger = Rigger(ordering, seed, skinning, generator)
+    rigger = Rigger(ordering, seed, skinning, generator, samples)
     try:
         if skeleton is not None:
             bones = read_rignet(skeleton)[0]

@@ -9,17 +9,20 @@ import numpy as np
 import torch
 
 from rigcli.errors import RigcliError, SkeletonError
+from rigcli.eval.skeleton import chamfer
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
-from rigcli.skeleton.prior import geometric_prior
+from rigcli.skeleton.geometric import geometric_skeleton
+from rigcli.skeleton.prior import prior_bones
 from rigcli.skeleton.tokens import decode
 from rigcli.training import read_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
+TEMPERATURE, TOP_P = 1.0, 0.95  # of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9
 
 
 def weights_path(ordering: str) -> Path:
@@ -40,37 +43,61 @@ def generate_skeleton(
     model: SkeletonTransformer,
     ordering: str,
     seed: int = 0,
+    samples: int = 1,
     attempts: int = 4,
 ) -> Skeleton:
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
-    The first attempt is greedy (as the paper); if its tokens make no skeleton, later attempts
-    sample with the next seeds. Raises `RigcliError` when every attempt fails.
+    With `samples` 1 the first attempt is greedy, as the paper decodes; with more, each attempt
+    samples that many sequences side by side and keeps the skeleton nearest the mesh's curve
+    skeleton (`best_of`). Greedy decoding of a model trained on two cores piles joints into one
+    limb; sampling spreads them, and the curve skeleton, which knows where the limbs are, picks
+    among the draws. Later attempts sample with the next seeds. Raises `RigcliError` when every
+    attempt fails.
     """
-    cloud, prior, cube = model_inputs(mesh, model, seed)
-    inputs = torch.tensor(cloud, dtype=torch.float32)
-    prior = None if prior is None else torch.tensor(prior, dtype=torch.float32)
+    cloud, curve, cube = model_inputs(mesh, model, seed)
     for attempt in range(attempts):
-        generator = torch.Generator().manual_seed(seed + attempt)
-        tokens = model.generate(inputs, prior, temperature=0.0 if attempt == 0 else 0.7, top_p=0.95,
-                                generator=generator)
-        try:
-            skeleton = tokens_to_skeleton(tokens, ordering, cloud)
-        except SkeletonError:
-            continue
-        joints = cube.invert(from_paper_frame(skeleton.joints))
-        return Skeleton(joints, skeleton.parents, skeleton.names)
+        sequences = draw(model, cloud, curve, samples, seed + attempt, greedy=samples == 1 and attempt == 0)
+        skeleton = best_of(sequences, ordering, cloud, curve)
+        if skeleton is not None:
+            return Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)
     raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")
 
 
-def model_inputs(mesh: Mesh, model: SkeletonTransformer, seed: int = 0) -> tuple[np.ndarray, np.ndarray | None, UnitCube]:
-    """What the model reads, in the paper's frame: points with normals `(N,6)`, a guided model's
-    prior bones `(prior_bones,6)` (else None); and the unit cube that maps its skeleton back."""
+def model_inputs(mesh: Mesh, model: SkeletonTransformer, seed: int = 0) -> tuple[np.ndarray, Skeleton, UnitCube]:
+    """In the paper's frame: the points with normals `(N,6)` the model reads and the mesh's curve
+    skeleton (a guided model's prior, and the judge among samples); and the unit cube that maps a
+    skeleton back to the mesh."""
     points, cube = prepare_points(mesh.vertices, mesh.faces, count=model.config.points, seed=seed)
+    curve = geometric_skeleton(mesh.vertices, mesh.faces)
+    return to_paper_frame(points), Skeleton(to_paper_frame(cube.apply(curve.joints)), curve.parents, curve.names), cube
+
+
+def draw(model: SkeletonTransformer, cloud: np.ndarray, curve: Skeleton, count: int, seed: int,
+         greedy: bool = False) -> list[list[int]]:
+    """`count` token sequences for the point cloud, sampled with `seed` (or one greedy sequence)."""
+    return model.generate(torch.tensor(cloud, dtype=torch.float32), prior_input(model, curve), count=1 if greedy else count,
+                          temperature=0.0 if greedy else TEMPERATURE, top_p=TOP_P,
+                          generator=torch.Generator().manual_seed(seed))
+
+
+def prior_input(model: SkeletonTransformer, curve: Skeleton) -> torch.Tensor | None:
+    """A guided model's prior: the curve skeleton's longest bones `(prior_bones,6)`; else None."""
     if not model.config.prior_bones:
-        return to_paper_frame(points), None, cube
-    prior = geometric_prior(mesh.vertices, mesh.faces, model.config.prior_bones)
-    return to_paper_frame(points), to_paper_frame(cube.apply(prior.reshape(-1, 3)).reshape(prior.shape)), cube
+        return None
+    return torch.tensor(prior_bones(curve, model.config.prior_bones), dtype=torch.float32)
+
+
+def best_of(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton) -> Skeleton | None:
+    """Of the skeletons the sequences make, the one whose joints are nearest (Chamfer) the curve
+    skeleton's; None when none makes a skeleton."""
+    skeletons = []
+    for tokens in sequences:
+        try:
+            skeletons.append(tokens_to_skeleton(tokens, ordering, cloud))
+        except SkeletonError:
+            continue
+    return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, curve.joints), default=None)
 
 
 def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray) -> Skeleton:

@@ -125,36 +125,39 @@ class SkeletonTransformer(nn.Module):
         self,
         points: torch.Tensor,
         prior: torch.Tensor | None = None,
+        count: int = 1,
         temperature: float = 0.0,
         top_k: int = 0,
         top_p: float = 1.0,
         generator: torch.Generator | None = None,
-    ) -> list[int]:
-        """Bone tokens for one point cloud `(N,6)` (and a guided model's `(prior_bones,6)` prior):
-        greedy when `temperature` is 0, else sampled.
+    ) -> list[list[int]]:
+        """`count` bone-token sequences for one point cloud `(N,6)` (and a guided model's
+        `(prior_bones,6)` prior), decoded side by side: greedy when `temperature` is 0, else sampled.
 
-        Only well-formed sequences can come out: <eos> is allowed only between bones, and the
+        Only well-formed sequences can come out: <eos> is allowed only between bones, and a
         sequence stops at <eos> or after `max_bones` bones.
         """
         caches = [{} for _ in self.blocks]
         shape, encoded = self.condition(points[None], None if prior is None else prior[None])
-        start = self.embed(torch.tensor([[BOS]], device=points.device))
-        hidden = self.decode(torch.cat([shape, start], dim=1), 0, caches, None if encoded is None else encoded.bones)
-        tokens: list[int] = []
-        position = shape.shape[1] + 1
-        while len(tokens) < TOKENS_PER_BONE * self.config.max_bones:
-            inputs = torch.tensor([[BOS, *tokens]], device=points.device)
-            log_probs = self.log_probs(hidden[:, -1:], len(tokens), encoded, inputs)[0, -1]
+        shape = shape.expand(count, -1, -1)
+        if encoded is not None:
+            encoded = Prior(*(t.expand(count, *t.shape[1:]) for t in (encoded.bones, encoded.keys, encoded.bins)))
+        inputs = torch.full((count, 1), BOS, device=points.device)
+        hidden = self.decode(torch.cat([shape, self.embed(inputs)], dim=1), 0, caches,
+                             None if encoded is None else encoded.bones)
+        lengths = torch.full((count,), TOKENS_PER_BONE * self.config.max_bones, device=points.device)
+        for step in range(TOKENS_PER_BONE * self.config.max_bones):
+            log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs)[:, -1]
             allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
             allowed[:BINS] = True
-            allowed[EOS] = len(tokens) % TOKENS_PER_BONE == 0 and len(tokens) > 0
-            token = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
-            if token == EOS:
+            allowed[EOS] = step % TOKENS_PER_BONE == 0 and step > 0
+            tokens = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
+            lengths = torch.where((tokens == EOS) & (lengths > step), step, lengths)
+            if (lengths <= step).all():
                 break
-            tokens.append(token)
-            hidden = self.decode(self.embed(torch.tensor([[token]], device=points.device)), position, caches)
-            position += 1
-        return tokens
+            inputs = torch.cat([inputs, tokens[:, None]], dim=1)  # a finished row runs on unread
+            hidden = self.decode(self.embed(tokens[:, None]), shape.shape[1] + 1 + step, caches)
+        return [row[1 : 1 + length].tolist() for row, length in zip(inputs, lengths.tolist())]
 
 
 @dataclass
@@ -223,18 +226,19 @@ class CopyHead(nn.Module):
 
 
 def pick(logits: torch.Tensor, temperature: float, top_k: int, top_p: float,
-         generator: torch.Generator | None) -> int:
-    """The next token: argmax, or a sample from the temperature-scaled top-k / nucleus."""
+         generator: torch.Generator | None) -> torch.Tensor:
+    """The next token of each row of `logits` `(R,VOCAB)`: argmax, or a sample from the
+    temperature-scaled top-k / nucleus."""
     if temperature <= 0:
-        return int(logits.argmax())
+        return logits.argmax(dim=-1)
     logits = logits / temperature
     if top_k > 0:
-        threshold = torch.topk(logits, min(top_k, logits.numel())).values[-1]
+        threshold = torch.topk(logits, min(top_k, logits.shape[-1]), dim=-1).values[:, -1:]
         logits = logits.masked_fill(logits < threshold, -math.inf)
     if top_p < 1.0:
-        ordered, index = torch.sort(logits, descending=True)
-        cumulative = torch.softmax(ordered, dim=-1).cumsum(dim=-1)
+        ordered, index = torch.sort(logits, descending=True, dim=-1)
+        probabilities = torch.softmax(ordered, dim=-1)
         # Keep the smallest set whose probability reaches top_p (the first token always stays).
-        drop = cumulative - torch.softmax(ordered, dim=-1) >= top_p
-        logits = logits.masked_fill(torch.zeros_like(drop).scatter(0, index, drop), -math.inf)
-    return int(torch.multinomial(torch.softmax(logits, dim=-1), 1, generator=generator))
+        drop = probabilities.cumsum(dim=-1) - probabilities >= top_p
+        logits = logits.masked_fill(torch.zeros_like(drop).scatter(-1, index, drop), -math.inf)
+    return torch.multinomial(torch.softmax(logits, dim=-1), 1, generator=generator)[:, 0]

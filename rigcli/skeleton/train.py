@@ -125,7 +125,7 @@ def validation(samples: list[Example], ordering: str, point_count: int, generate
         for sample in samples[:generated]:
             cloud, truth, prior = paper_frame(sample)
             prior = None if prior is None else torch.tensor(prior, dtype=torch.float32, device=device)
-            tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device), prior)
+            tokens = model.generate(torch.tensor(cloud[:point_count], dtype=torch.float32, device=device), prior)[0]
             try:
                 predicted = tokens_to_skeleton(tokens, ordering, cloud)
             except SkeletonError:
