@@ -11,6 +11,7 @@ from rigcli.data.synth.generate import generate
 from rigcli.eval.skeleton import cd_j2j
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame, turn_about_vertical
+from rigcli.skeleton import generate as generate_module
 from rigcli.skeleton.generate import generate_skeleton
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.train import Example, augment, make_batch
@@ -23,7 +24,7 @@ def test_paper_frame_is_z_up_and_invertible() -> None:
     assert np.allclose(from_paper_frame(to_paper_frame(points)), points)
 
 
-def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
+def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
     sample = generate(7, "mechanism")  # placed at a random scale, offset and orientation
     rig = sample.rig
     stored = unit_cube_sample(rig, "one", sample.category)
@@ -40,6 +41,9 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame() -> None:
         loss.backward()
         optimizer.step()
     cube = UnitCube.fit(rig.mesh.vertices)
+    # The frames alone: joints stay where the model put them rather than settling onto the curve
+    # skeleton (tested apart), since this memorized car's wheels are off its curve skeleton.
+    monkeypatch.setattr(generate_module, "onto_curve", lambda joints, curve: joints)
     for samples in (1, 4):  # greedy, and the best of sampled skeletons
         skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", samples=samples)
         # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.

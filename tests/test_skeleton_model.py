@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 import torch
 
-from rigcli.eval.skeleton import cd_j2j
+from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances
 from rigcli.io.mesh import load_mesh
 from rigcli.layers import farthest_points
 from rigcli.rig import Skeleton
 from rigcli.skeleton.generate import best_of, model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
-from rigcli.skeleton.prior import prior_bones
+from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.train import Example, make_batch
 from rigcli.skeleton.tokens import BOS, decode, dequantize, encode, quantize, with_markers
 
@@ -179,13 +179,45 @@ def test_the_copy_head_follows_the_coordinates_already_written() -> None:
         assert log_probs[0, 0, :128].argmax() == end[1] and log_probs[0, 1, :128].argmax() == end[2]
 
 
-def test_best_of_keeps_the_skeleton_nearest_the_curve_skeleton() -> None:
-    near = five_joints()
-    near = Skeleton(dequantize(quantize(near.joints)), near.parents, near.names)  # on bin centres
-    far = Skeleton(near.joints * 0.5 + 0.1, near.parents, near.names)
-    curve = Skeleton(near.joints + 0.01, near.parents, near.names)
+def test_best_of_keeps_the_skeleton_nearest_the_curve_skeleton_settled_onto_it() -> None:
+    curve = five_joints()
+    near = Skeleton(dequantize(quantize(curve.joints + [0.02, 0.01, 0.0])), curve.parents, curve.names)  # off its bones
+    stub = Skeleton(curve.joints[:2], [-1, 0], ["hips", "spine"])  # misses the head and arms
     cloud = np.zeros((8, 6))
-    sequences = [list(encode(far, "spatial")), [5, 5, 5, 5, 5, 5], list(encode(near, "spatial"))]
+    sequences = [list(encode(stub, "spatial")), [5, 5, 5, 5, 5, 5], list(encode(near, "spatial"))]
     chosen = best_of(sequences, "spatial", cloud, curve)
-    assert 100 * cd_j2j(chosen, near) < 0.5
+    assert len(chosen) == 5 and 100 * cd_j2j(chosen, curve) < 1.0  # the near skeleton, back on the curve
+    assert point_segment_distances(chosen.joints, bone_segments(curve)).max() < 1e-9
     assert best_of([[5, 5, 5, 5, 5, 5]], "spatial", cloud, curve) is None
+
+
+def test_joints_settle_onto_the_nearest_point_of_the_curve_skeletons_bones() -> None:
+    curve = Skeleton(np.array([[0, 0, -0.4], [0, 0, 0], [0, 0, 0.4], [0.3, 0, 0]]), [-1, 0, 1, 1], ["a", "b", "c", "d"])
+    joints = np.array([[0.05, 0, -0.2], [0, 0.03, 0.5], [0.2, 0.1, 0.02], [-0.1, -0.1, 0.01]])
+    settled = onto_curve(joints, curve)
+    assert np.allclose(settled, [[0, 0, -0.2], [0, 0, 0.4], [0.2, 0, 0], [0, 0, 0.01]])
+
+
+def test_a_raised_copy_gate_samples_joints_at_the_priors_bone_ends() -> None:
+    torch.manual_seed(0)
+    model = SkeletonTransformer(TINY_GUIDED).eval()
+    ends = torch.tensor([[-0.4, -0.3, -0.2], [-0.1, 0.2, 0.35], [0.2, -0.1, 0.0], [0.4, 0.4, -0.4]])
+    prior = torch.cat([ends[[0, 1, 2, 0, 1, 2]], ends[[1, 2, 3, 3, 3, 1]]], dim=1)  # (6,6): ends 25+ bins apart on x
+    sampled = model.generate(torch.rand(256, 6) - 0.5, prior, count=4, temperature=1.0,
+                             generator=torch.Generator().manual_seed(0), copy_boost=30.0)
+    for tokens in sampled:
+        joints, _ = decode(tokens)
+        # Each coordinate lands within the copy kernel's reach (6 bins) of one end's.
+        gaps = np.abs(joints[:, None] - ends.numpy()[None]).max(axis=2).min(axis=1)
+        assert gaps.max() < 6.5 / 128
+    unboosted = model.generate(torch.rand(256, 6) - 0.5, prior, count=4, temperature=1.0,
+                               generator=torch.Generator().manual_seed(0))
+    far = [np.abs(decode(t)[0][:, None] - ends.numpy()[None]).max(axis=2).min(axis=1).max() for t in unboosted]
+    assert max(far) > 6.5 / 128  # the untrained decoder alone samples anywhere
+
+
+def test_joints_that_would_all_merge_on_the_curve_skeleton_stay_as_drawn() -> None:
+    skeleton = five_joints()
+    speck = Skeleton(np.array([[0, 0, 0], [0, 0, 0.005]]), [-1, 0], ["a", "b"])  # a blob's curve skeleton: under a merge
+    chosen = best_of([list(encode(skeleton, "spatial"))], "spatial", np.zeros((8, 6)), speck)
+    assert len(chosen) == 5 and 100 * cd_j2j(chosen, skeleton) < 1.0  # within quantization

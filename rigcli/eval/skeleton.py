@@ -58,12 +58,20 @@ def bone_segments(skeleton: Skeleton) -> np.ndarray:
 
 def point_segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Distance `(P,)` from each point to the nearest of the segments `(S,2,3)`."""
+    return nearest_on_segments(points, segments)[1]
+
+
+def nearest_on_segments(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each point `(P,3)`, the nearest point `(P,3)` on any of the segments `(S,2,3)` and its distance `(P,)`."""
     start, direction = segments[:, 0], segments[:, 1] - segments[:, 0]
     length_squared = (direction**2).sum(axis=1)
     offset = points[:, None, :] - start[None]
     along = (offset * direction[None]).sum(axis=2) / np.maximum(length_squared, 1e-300)
-    nearest = start[None] + along.clip(0.0, 1.0)[..., None] * direction[None]
-    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
+    nearest = start[None] + along.clip(0.0, 1.0)[..., None] * direction[None]  # (P,S,3)
+    distances = np.linalg.norm(points[:, None, :] - nearest, axis=2)
+    closest = distances.argmin(axis=1)
+    rows = np.arange(len(points))
+    return nearest[rows, closest], distances[rows, closest]
 
 
 def sample_bones(skeleton: Skeleton, spacing: float) -> np.ndarray:

@@ -17,12 +17,15 @@ from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.prior import prior_bones
+from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.tokens import decode
 from rigcli.training import read_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
 TEMPERATURE, TOP_P = 1.0, 0.95  # of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9
+# Added to the copy gate's logit when sampling: the CPU-trained gate copies from the curve skeleton
+# less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).
+COPY_BOOST = 2.0
 
 
 def weights_path(ordering: str) -> Path:
@@ -78,7 +81,7 @@ def draw(model: SkeletonTransformer, cloud: np.ndarray, curve: Skeleton, count: 
     """`count` token sequences for the point cloud, sampled with `seed` (or one greedy sequence)."""
     return model.generate(torch.tensor(cloud, dtype=torch.float32), prior_input(model, curve), count=1 if greedy else count,
                           temperature=0.0 if greedy else TEMPERATURE, top_p=TOP_P,
-                          generator=torch.Generator().manual_seed(seed))
+                          generator=torch.Generator().manual_seed(seed), copy_boost=0.0 if greedy else COPY_BOOST)
 
 
 def prior_input(model: SkeletonTransformer, curve: Skeleton) -> torch.Tensor | None:
@@ -89,22 +92,30 @@ def prior_input(model: SkeletonTransformer, curve: Skeleton) -> torch.Tensor | N
 
 
 def best_of(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton) -> Skeleton | None:
-    """Of the skeletons the sequences make, the one whose joints are nearest (Chamfer) the curve
-    skeleton's; None when none makes a skeleton."""
+    """Of the skeletons the sequences make, their joints settled onto the curve skeleton, the one
+    whose joints are nearest (Chamfer) the curve skeleton's; None when none makes a skeleton."""
     skeletons = []
     for tokens in sequences:
         try:
-            skeletons.append(tokens_to_skeleton(tokens, ordering, cloud))
+            skeletons.append(tokens_to_skeleton(tokens, ordering, cloud, curve))
         except SkeletonError:
             continue
     return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, curve.joints), default=None)
 
 
-def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray) -> Skeleton:
+def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray, curve: Skeleton | None = None) -> Skeleton:
     """The skeleton in the paper's frame from generated tokens for the point cloud `cloud` (N,6).
 
-    The root is the first bone's parent for the hierarchical ordering, else the joint nearest the
-    cloud's centroid. Raises `SkeletonError` when the tokens make no skeleton.
+    With the mesh's `curve` skeleton, the joints first settle onto its bones (`onto_curve`; joints
+    that meet there merge), unless they would all merge into one. The root is the first bone's parent
+    for the hierarchical ordering, else the joint nearest the cloud's centroid. Raises
+    `SkeletonError` when the tokens make no skeleton.
     """
     joints, bones = decode(tokens)
-    return postprocess(joints, bones, root=0 if ordering == "hier" else None, centroid=cloud[:, :3].mean(axis=0))
+    root, centroid = 0 if ordering == "hier" else None, cloud[:, :3].mean(axis=0)
+    if curve is not None:
+        try:
+            return postprocess(onto_curve(joints, curve), bones, root, centroid)
+        except SkeletonError:
+            pass  # a blob's curve skeleton can be one bone shorter than a merge: keep the joints as drawn
+    return postprocess(joints, bones, root, centroid)

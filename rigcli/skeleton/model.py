@@ -102,14 +102,15 @@ class SkeletonTransformer(nn.Module):
             x = block(x, causal=True, cache=None if caches is None else caches[i])
         return self.norm(x)
 
-    def log_probs(self, hidden: torch.Tensor, first: int, prior: Prior | None, inputs: torch.Tensor) -> torch.Tensor:
+    def log_probs(self, hidden: torch.Tensor, first: int, prior: Prior | None, inputs: torch.Tensor,
+                  copy_boost: float = 0.0) -> torch.Tensor:
         """`(B,T,VOCAB)` log-probabilities of the next tokens from `hidden` `(B,T,width)`, whose
         first state predicts bone token number `first`; a guided model mixes in its copy head,
-        which reads the input tokens `inputs` (<bos> first)."""
+        which reads the input tokens `inputs` (<bos> first), its gate's logit raised by `copy_boost`."""
         log_probs = F.log_softmax(self.head(hidden).float(), dim=-1)
         if prior is None:
             return log_probs
-        return self.copy(hidden, log_probs, first, prior, inputs)
+        return self.copy(hidden, log_probs, first, prior, inputs, copy_boost)
 
     def forward(self, points: torch.Tensor, tokens: torch.Tensor, prior: torch.Tensor | None = None) -> torch.Tensor:
         """Mean cross-entropy of `tokens` (`(B,T)`, starting with <bos>, padded with <pad>)."""
@@ -130,9 +131,12 @@ class SkeletonTransformer(nn.Module):
         top_k: int = 0,
         top_p: float = 1.0,
         generator: torch.Generator | None = None,
+        copy_boost: float = 0.0,
     ) -> list[list[int]]:
         """`count` bone-token sequences for one point cloud `(N,6)` (and a guided model's
         `(prior_bones,6)` prior), decoded side by side: greedy when `temperature` is 0, else sampled.
+        `copy_boost` is added to a guided model's copy-gate logit, to copy from the prior more than
+        it learned to.
 
         Only well-formed sequences can come out: <eos> is allowed only between bones, and a
         sequence stops at <eos> or after `max_bones` bones.
@@ -147,7 +151,7 @@ class SkeletonTransformer(nn.Module):
                              None if encoded is None else encoded.bones)
         lengths = torch.full((count,), TOKENS_PER_BONE * self.config.max_bones, device=points.device)
         for step in range(TOKENS_PER_BONE * self.config.max_bones):
-            log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs)[:, -1]
+            log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs, copy_boost)[:, -1]
             allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
             allowed[:BINS] = True
             allowed[EOS] = step % TOKENS_PER_BONE == 0 and step > 0
@@ -202,10 +206,10 @@ class CopyHead(nn.Module):
         return keys, ((ends + 0.5) * BINS).floor().clamp(0, BINS - 1).long()
 
     def forward(self, hidden: torch.Tensor, log_probs: torch.Tensor, first: int, prior: Prior,
-                inputs: torch.Tensor) -> torch.Tensor:
+                inputs: torch.Tensor, boost: float = 0.0) -> torch.Tensor:
         """`log_probs` `(B,T,VOCAB)` mixed with the copy distribution; step t predicts bone token
         `first + t`, whose axis is its index modulo 3. `inputs` are the decoder's input tokens,
-        <bos> first, so bone token i is `inputs[:, i + 1]`."""
+        <bos> first, so bone token i is `inputs[:, i + 1]`. `boost` raises the gate's logit."""
         steps = torch.arange(first, first + hidden.shape[1], device=hidden.device)
         axes = steps % 3
         match = self.query(hidden) @ prior.keys.transpose(1, 2) / math.sqrt(hidden.shape[-1])
@@ -218,7 +222,7 @@ class CopyHead(nn.Module):
         bins = prior.bins.permute(0, 2, 1)[:, axes]  # (B,T,2K): each end's bin on each step's axis
         copied = torch.zeros(*hidden.shape[:2], BINS, device=hidden.device).scatter_add_(2, bins, attention.float())
         copied = F.conv1d(copied.reshape(-1, 1, BINS), self.kernel, padding=self.kernel.shape[-1] // 2)
-        gate = torch.sigmoid(self.gate(hidden).float())
+        gate = torch.sigmoid(self.gate(hidden).float() + boost)
         generated = log_probs + torch.log1p(-gate)  # the decoder's share of every token
         mixed_bins = torch.logaddexp(generated[..., :BINS],
                                      copied.reshape(*hidden.shape[:2], BINS).clamp_min(1e-12).log() + gate.log())
