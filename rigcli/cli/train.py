@@ -75,9 +75,13 @@ def command() -> None:
 @click.option("--prior-bones", type=click.IntRange(min=0),
               help="Guide the model with this many bones of the curve skeleton beside the points "
                    "(added to an --init model that lacks them) [default: 0, or the --init model's].")
+@click.option("--settle-targets", is_flag=True,
+              help="Train on the artists' joints settled onto the prior's bones, as rig settles the "
+                   "joints it generates (needs a guided model; validation scores the joints as given).")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, max_turn: float, grounded: bool, prior_bones: int | None, **train_options) -> None:
+             init: Path | None, max_turn: float, grounded: bool, prior_bones: int | None, settle_targets: bool,
+             **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
 
@@ -96,7 +100,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
                                            grounded=grounded, prior_bones=prior_bones or 0)
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
-                   exclude=exclude_prefix, init=init, max_turn=max_turn)
+                   exclude=exclude_prefix, init=init, max_turn=max_turn, settle_targets=settle_targets)
 
 
 @command.command()

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from rigcli.data.dataset import is_held_out, iter_samples
-from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
+from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j, nearest_on_segments
 from rigcli.errors import SkeletonError
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
@@ -69,6 +69,16 @@ def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bo
             torch.save({e.uuid: p.astype(np.float32) for e, p in zip(examples, priors)}, cache)
     priors = torch.load(cache, weights_only=False)
     return [Example(e.points, e.skeleton, e.uuid, priors[e.uuid]) for e in examples]
+
+
+def settled(example: Example) -> Example:
+    """The example with its joints moved onto the nearest of its prior's bones, where `rig` puts the
+    joints it generates (`rigcli.skeleton.prior.onto_curve`): what is left to learn is where along
+    the curve skeleton joints go, not how far off it an artist put them (about 5 bins on average)."""
+    segments = example.prior.reshape(-1, 2, 3)
+    skeleton = example.skeleton
+    joints = nearest_on_segments(skeleton.joints, segments)[0]
+    return Example(example.points, Skeleton(joints, skeleton.parents, skeleton.names), example.uuid, example.prior)
 
 
 def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
@@ -152,11 +162,13 @@ def train_skeleton(
     exclude: tuple[str, ...] = (),
     init: Path | None = None,
     max_turn: float = 180.0,
+    settle_targets: bool = False,
 ) -> Path:
     """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
     returns the last checkpoint. `init` starts from another checkpoint's weights (of the same
     config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer.
-    `max_turn` bounds the augmentation's turn about the vertical, in degrees."""
+    `max_turn` bounds the augmentation's turn about the vertical, in degrees; `settle_targets`
+    trains a guided model on joints settled onto the prior (`settled`)."""
     out.mkdir(parents=True, exist_ok=True)
     samples = load_examples(data, model_config.max_bones, exclude, model_config.prior_bones,
                             out / f"priors_{model_config.prior_bones}.pt")
@@ -164,6 +176,10 @@ def train_skeleton(
     training = [s for s in samples if not is_held_out(s.uuid, validation_percent)]
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
+    if settle_targets:
+        if not model_config.prior_bones:
+            raise SkeletonError("--settle-targets needs a guided model (--prior-bones)")
+        training = [settled(s) for s in training]
     torch.manual_seed(config.seed)
     return train(
         SkeletonTransformer(model_config),
