@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 SKINNINGS = ("diffusion", "prior")
 GENERATORS = ("transformer", "geometric")
 # Skeletons the transformer draws per mesh, the one nearest the curve skeleton kept: on data/rigged
-# the best of 8 scores CD-J2J 8.7 against 13.9 for the paper's greedy decoding (weights/README.md).
+# the best of 8 scores CD-J2J 6.0 where one greedy sequence scores 11.3 (weights/README.md).
 SAMPLES = 8
 
 

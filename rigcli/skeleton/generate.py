@@ -55,8 +55,8 @@ def generate_skeleton(
     samples that many sequences side by side and keeps the skeleton nearest the mesh's curve
     skeleton (`best_of`). Greedy decoding of a model trained on two cores piles joints into one
     limb; sampling spreads them, and the curve skeleton, which knows where the limbs are, picks
-    among the draws. Later attempts sample with the next seeds. Raises `RigcliError` when every
-    attempt fails.
+    among the draws, once their joints have settled onto it. Later attempts sample with the next
+    seeds. Raises `RigcliError` when every attempt fails.
     """
     cloud, curve, cube = model_inputs(mesh, model, seed)
     for attempt in range(attempts):
