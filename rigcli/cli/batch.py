@@ -25,12 +25,12 @@ from rigcli.batch import (
     triage, write_report,
 )
 from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
+from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.export.formats import FORMATS
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
-from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS, ModelMissing
-from rigcli.skeleton.tokens import ORDERINGS
+from rigcli.pipeline import ModelMissing
 from rigcli.workers import ProcessPool, RayMissing, RayPool
 
 log = logging.getLogger("rigcli")
@@ -52,15 +52,6 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Worker processes, sharing the cores [default: 1; with --ray, one per cluster CPU].")
 @click.option("--format", "formats", default="glb", show_default=True, callback=parse_formats,
               help=f"Comma-separated output formats: {', '.join(FORMATS)} (_rig.txt).")
-@click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
-              help="Skeleton model: spatial, or hier (root-first hierarchy).")
-@click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
-              help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
-@click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
-              help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
-                   "1 decodes greedily, as the paper.")
-@click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
-              help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it.")
 @click.option("--skeletons", type=click.Path(path_type=Path),
               help="Use the given skeletons in this folder, mirroring IN_DIR (a/b_rig.txt for a/b.obj), "
                    "instead of generating them.")
@@ -71,6 +62,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("--report", type=click.Path(path_type=Path), help="Write a JSON report of every file here.")
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
+@rigger_options
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], ordering: str,
             generator: str, samples: int, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None) -> int:

@@ -9,16 +9,16 @@ from pathlib import Path
 import click
 
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
+from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.export.formats import ANIMATED, SUFFIXES, check_output, write_rig
 from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS, ModelMissing, Rigger, check_overlap
+from rigcli.pipeline import ModelMissing, Rigger, check_overlap
 from rigcli.rig import Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
-from rigcli.skeleton.tokens import ORDERINGS
 
 log = logging.getLogger("rigcli")
 
@@ -33,17 +33,7 @@ NAMINGS = ("generic", "mixamo")
               help="Use this skeleton (RigNet _rig.txt, in the mesh's frame) instead of generating one.")
 @click.option("--skeleton-only", type=click.Path(path_type=Path),
               help="Only generate the skeleton and write it to this _rig.txt (no skinning).")
-@click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
-              help="Skeleton model: spatial, or hier (root-first hierarchy).")
 @click.option("--seed", default=0, show_default=True, help="Seed for point sampling and resampling.")
-@click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
-              help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline.")
-@click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
-              help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
-                   "1 decodes greedily, as the paper.")
-@click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
-              help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
-                   "(needs a trained weights/skinning.pt).")
 @click.option("--max-influences", default=4, show_default=True, type=click.IntRange(1, 8),
               help="Joints per vertex in the written files (top-k, renormalized).")
 @click.option("--demo-animation", is_flag=True,
@@ -52,6 +42,7 @@ NAMINGS = ("generic", "mixamo")
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
+@rigger_options
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
             ordering: str, seed: int, generator: str, samples: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:

@@ -1,0 +1,29 @@
+"""The options `rig` and `rig-batch` share: how the skeleton and the weights are made."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import click
+
+from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS
+from rigcli.skeleton.tokens import ORDERINGS
+
+
+def rigger_options(command: Callable) -> Callable:
+    """Add --ordering, --generator, --samples and --skinning, the settings of a `Rigger`."""
+    options = [
+        click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
+                     help="Skeleton model: spatial, or hier (root-first hierarchy)."),
+        click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
+                     help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline."),
+        click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
+                     help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
+                          "1 decodes greedily, as the paper."),
+        click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
+                     help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
+                          "(needs a trained weights/skinning.pt)."),
+    ]
+    for option in reversed(options):  # click lists options in the order their decorators are written
+        command = option(command)
+    return command
