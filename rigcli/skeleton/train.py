@@ -72,9 +72,10 @@ def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bo
 
 
 def settled(example: Example) -> Example:
-    """The example with its joints moved onto the nearest of its prior's bones, where `rig` puts the
-    joints it generates (`rigcli.skeleton.prior.onto_curve`): what is left to learn is where along
-    the curve skeleton joints go, not how far off it an artist put them (about 5 bins on average)."""
+    """The example with its joints moved onto the nearest of its prior's bones, as `rig` settles the
+    joints it generates (`rigcli.skeleton.prior.onto_curve`; `rig` uses every bone of the curve
+    skeleton, the prior only its longest): what is left to learn is where along the curve skeleton
+    joints go, not how far off it an artist put them (about 5 bins on average)."""
     segments = example.prior.reshape(-1, 2, 3)
     skeleton = example.skeleton
     joints = nearest_on_segments(skeleton.joints, segments)[0]
@@ -169,6 +170,8 @@ def train_skeleton(
     config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer.
     `max_turn` bounds the augmentation's turn about the vertical, in degrees; `settle_targets`
     trains a guided model on joints settled onto the prior (`settled`)."""
+    if settle_targets and not model_config.prior_bones:  # before minutes of loading and priors
+        raise SkeletonError("--settle-targets needs a guided model (--prior-bones)")
     out.mkdir(parents=True, exist_ok=True)
     samples = load_examples(data, model_config.max_bones, exclude, model_config.prior_bones,
                             out / f"priors_{model_config.prior_bones}.pt")
@@ -177,8 +180,6 @@ def train_skeleton(
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
     if settle_targets:
-        if not model_config.prior_bones:
-            raise SkeletonError("--settle-targets needs a guided model (--prior-bones)")
         training = [settled(s) for s in training]
     torch.manual_seed(config.seed)
     return train(
