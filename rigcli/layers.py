@@ -20,6 +20,31 @@ def fourier_features(xyz: torch.Tensor, frequencies: torch.Tensor) -> torch.Tens
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+class KVCache:
+    """One attention layer's keys and values of the positions decoded so far, in buffers allocated
+    once for `capacity` positions: growing them by concatenation copied the whole cache every step,
+    a quarter of the time of a 100-bone generation."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.length = 0
+        self.key: torch.Tensor | None = None
+        self.value: torch.Tensor | None = None
+
+    def extend(self, key: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Append `(B,heads,L,D)` keys and values; return every position's so far."""
+        if self.key is None:
+            shape = (*key.shape[:2], self.capacity, key.shape[3])
+            self.key, self.value = key.new_empty(shape), value.new_empty(shape)
+        end = self.length + key.shape[2]
+        if end > self.capacity:
+            raise ValueError(f"the cache holds {self.capacity} positions, not {end}")
+        self.key[:, :, self.length : end] = key
+        self.value[:, :, self.length : end] = value
+        self.length = end
+        return self.key[:, :, :end], self.value[:, :, :end]
+
+
 class Attention(nn.Module):
     """Multi-head attention; `cache` holds this layer's past keys and values during generation."""
 
@@ -35,7 +60,7 @@ class Attention(nn.Module):
         x: torch.Tensor,
         context: torch.Tensor | None = None,
         causal: bool = False,
-        cache: dict | None = None,
+        cache: KVCache | None = None,
         mask: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """`mask` `(B,keys)`: False marks keys no query may attend to (unused joint slots)."""
@@ -43,10 +68,7 @@ class Attention(nn.Module):
         query = self.split_heads(self.query(x))
         key, value = (self.split_heads(t) for t in self.key_value(x if context is None else context).chunk(2, dim=-1))
         if cache is not None:
-            if "key" in cache:
-                key = torch.cat([cache["key"], key], dim=2)
-                value = torch.cat([cache["value"], value], dim=2)
-            cache["key"], cache["value"] = key, value
+            key, value = cache.extend(key, value)
         # With a cache, a single new query may see every cached key, so causality is implied.
         is_causal = causal and query.shape[2] > 1
         mask = None if mask is None else mask[:, None, None, :]
@@ -70,7 +92,7 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
 
     def forward(self, x: torch.Tensor, context: torch.Tensor | None = None, causal: bool = False,
-                cache: dict | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+                cache: KVCache | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
         context = self.norm_context(context) if self.norm_context is not None else None
         x = x + self.attention(self.norm_attention(x), context, causal, cache, mask)
         return x + self.mlp(self.norm_mlp(x))

@@ -14,7 +14,7 @@ import torch
 
 from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances
 from rigcli.io.mesh import load_mesh
-from rigcli.layers import farthest_points
+from rigcli.layers import KVCache, farthest_points
 from rigcli.rig import Skeleton
 from rigcli.skeleton.generate import best_of, model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
@@ -34,6 +34,16 @@ def random_prior(config: SkeletonModelConfig, batch: int = 1) -> torch.Tensor | 
     return torch.rand(batch, config.prior_bones, 6) - 0.5 if config.prior_bones else None
 
 
+def test_kv_cache_returns_every_position_so_far_and_refuses_more_than_it_holds() -> None:
+    cache = KVCache(5)
+    first, second = torch.rand(2, 3, 3, 4), torch.rand(2, 3, 2, 4)
+    cache.extend(first, -first)
+    key, value = cache.extend(second, -second)
+    assert torch.equal(key, torch.cat([first, second], dim=2)) and torch.equal(value, -key)
+    with pytest.raises(ValueError):
+        cache.extend(second[:, :, :1], second[:, :, :1])
+
+
 @CONFIGS
 def test_kv_cache_gives_the_same_logits_as_a_full_pass(config: SkeletonModelConfig) -> None:
     torch.manual_seed(0)
@@ -46,7 +56,7 @@ def test_kv_cache_gives_the_same_logits_as_a_full_pass(config: SkeletonModelConf
     shape, prior = model.condition(points, random_prior(config))
     bones = None if prior is None else prior.bones
     full = model.decode(torch.cat([shape, model.embed(tokens)], dim=1), 0, unplaced=bones)[:, -tokens.shape[1] :]
-    caches = [{} for _ in model.blocks]
+    caches = [KVCache(config.prior_bones + config.max_sequence) for _ in model.blocks]
     steps = [model.decode(torch.cat([shape, model.embed(tokens[:, :1])], dim=1), 0, caches, bones)[:, -1:]]
     for i in range(1, tokens.shape[1]):
         steps.append(model.decode(model.embed(tokens[:, i : i + 1]), shape.shape[1] + i, caches))

@@ -19,7 +19,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from rigcli.layers import Block, ShapeEncoder, fourier_features, fourier_frequencies
+from rigcli.layers import Block, KVCache, ShapeEncoder, fourier_features, fourier_frequencies
 from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
 
 
@@ -90,7 +90,7 @@ class SkeletonTransformer(nn.Module):
         bones = latents[:, self.config.shape_tokens :]
         return latents[:, : self.config.shape_tokens], Prior(bones, *self.copy.sources(bones, prior, frequencies))
 
-    def decode(self, x: torch.Tensor, start: int, caches: list[dict] | None = None,
+    def decode(self, x: torch.Tensor, start: int, caches: list[KVCache] | None = None,
                unplaced: torch.Tensor | None = None) -> torch.Tensor:
         """Final hidden states for embedded inputs `x` placed at sequence positions `start...`,
         after the `unplaced` tokens (the prior's bones, which have no position), whose states come first."""
@@ -141,7 +141,7 @@ class SkeletonTransformer(nn.Module):
         Only well-formed sequences can come out: <eos> is allowed only between bones, and a
         sequence stops at <eos> or after `max_bones` bones.
         """
-        caches = [{} for _ in self.blocks]
+        caches = [KVCache(self.config.prior_bones + self.config.max_sequence) for _ in self.blocks]
         shape, encoded = self.condition(points[None], None if prior is None else prior[None])
         shape = shape.expand(count, -1, -1)
         if encoded is not None:
