@@ -27,7 +27,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.pipeline import SAMPLES
-from rigcli.skeleton.generate import best_of, draw, load_model, model_inputs, prior_input, weights_path
+from rigcli.skeleton.generate import choose, draw, load_model, model_inputs, prior_input, weights_path
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=weights_path("spatial"))
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--samples", type=int, default=SAMPLES,
-                        help="skeletons drawn side by side, the one nearest the curve skeleton kept; 1: greedy")
+                        help="skeletons drawn side by side, the curve skeleton's joints they agree on kept; 1: greedy")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     model, ordering = load_model(args.model)
@@ -57,7 +57,7 @@ def main() -> None:
         encoded = time.perf_counter()
         sequences = draw(model, cloud, curve, args.samples, seed=0, greedy=args.samples == 1)
         decoded = time.perf_counter()
-        skeleton = best_of(sequences, ordering, cloud, curve)
+        skeleton = choose(sequences, ordering, cloud, curve)
         if skeleton is None:
             scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
         else:
@@ -73,7 +73,7 @@ def main() -> None:
             "total_s": time.perf_counter() - start,
         }
 
-    table = Table(title=f"{args.model.name} ({ordering}), best of {args.samples}, on {args.data}")
+    table = Table(title=f"{args.model.name} ({ordering}), {args.samples} draws, on {args.data}")
     columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "prepare_s", "encoder_s", "tokens_per_s", "total_s"]
     table.add_column("model")
     for column in columns:

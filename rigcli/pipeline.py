@@ -18,8 +18,8 @@ if TYPE_CHECKING:
 
 SKINNINGS = ("diffusion", "prior")
 GENERATORS = ("transformer", "geometric")
-# Skeletons the transformer draws per mesh, the one nearest the curve skeleton kept: on data/rigged
-# the best of 8 scores CD-J2J 6.0 where one greedy sequence scores 11.3 (weights/README.md).
+# Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: on
+# data/rigged 8 draws score CD-J2J 5.6 where one greedy sequence scores 11.3 (weights/README.md).
 SAMPLES = 8
 
 

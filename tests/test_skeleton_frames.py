@@ -42,9 +42,11 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
         optimizer.step()
     cube = UnitCube.fit(rig.mesh.vertices)
     # The frames alone: joints stay where the model put them rather than settling onto the curve
-    # skeleton (tested apart), since this memorized car's wheels are off its curve skeleton.
+    # skeleton, and sampled skeletons are not pruned to it (both tested apart), since this
+    # memorized car's wheels are off its curve skeleton.
     monkeypatch.setattr(generate_module, "onto_curve", lambda joints, curve: joints)
-    for samples in (1, 4):  # greedy, and the best of sampled skeletons
+    monkeypatch.setattr(generate_module, "agreed", lambda skeletons, curve: None)
+    for samples in (1, 4):  # greedy, and the nearest of sampled skeletons
         skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", samples=samples)
         # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
         assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0

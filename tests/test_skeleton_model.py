@@ -16,7 +16,7 @@ from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances
 from rigcli.io.mesh import load_mesh
 from rigcli.layers import KVCache, farthest_points
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import best_of, model_inputs
+from rigcli.skeleton.generate import agreed, choose, model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
@@ -201,16 +201,30 @@ def test_the_copy_head_follows_the_coordinates_already_written() -> None:
         assert log_probs[0, 0, :128].argmax() == end[1] and log_probs[0, 1, :128].argmax() == end[2]
 
 
-def test_best_of_keeps_the_skeleton_nearest_the_curve_skeleton_settled_onto_it() -> None:
+def test_one_draw_is_kept_settled_onto_the_curve_skeleton_and_garbage_makes_none() -> None:
     curve = five_joints()
     near = Skeleton(dequantize(quantize(curve.joints + [0.02, 0.01, 0.0])), curve.parents, curve.names)  # off its bones
-    stub = Skeleton(curve.joints[:2], [-1, 0], ["hips", "spine"])  # misses the head and arms
-    cloud = np.zeros((8, 6))
-    sequences = [list(encode(stub, "spatial")), [5, 5, 5, 5, 5, 5], list(encode(near, "spatial"))]
-    chosen = best_of(sequences, "spatial", cloud, curve)
-    assert len(chosen) == 5 and 100 * cd_j2j(chosen, curve) < 1.0  # the near skeleton, back on the curve
+    chosen = choose([list(encode(near, "spatial"))], "spatial", np.zeros((8, 6)), curve)
+    assert len(chosen) == 5 and 100 * cd_j2j(chosen, curve) < 1.0  # back on the curve
     assert point_segment_distances(chosen.joints, bone_segments(curve)).max() < 1e-9
-    assert best_of([[5, 5, 5, 5, 5, 5]], "spatial", cloud, curve) is None
+    assert choose([[5, 5, 5, 5, 5, 5]], "spatial", np.zeros((8, 6)), curve) is None
+
+
+def test_several_draws_keep_the_curve_joints_a_quarter_of_them_agree_on() -> None:
+    joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [-0.2, 0, 0.05], [-0.4, 0, 0.1], [0.4, 0, 0.1]])
+    curve = Skeleton(joints, [-1, 0, 1, 1, 3, 1], ["hips", "spine", "head", "elbow_l", "hand_l", "hand_r"])
+    common = joints[[0, 1, 2, 4, 5]] + 0.02  # 4.4 bins from those five, far from the elbow
+    draws = [Skeleton(common, [-1, 0, 1, 1, 1], ["a", "b", "c", "d", "e"])] * 4
+    draws.append(Skeleton(joints[:4], [-1, 0, 1, 1], ["a", "b", "c", "d"]))  # the elbow, and no hands
+    kept = agreed(draws, curve)
+    assert kept.names == ("hips", "spine", "head", "hand_l", "hand_r")  # the elbow has 1 draw of 5
+    assert list(kept.parents) == [-1, 0, 1, 1, 1]  # the hand hangs from the spine
+    assert np.array_equal(kept.joints, joints[[0, 1, 2, 4, 5]])  # where the curve skeleton has them
+    with_elbow = agreed(draws[3:], curve)  # 1 draw of 2 is a quarter
+    assert with_elbow.names == curve.names
+    nothing = agreed([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])] * 4, curve)  # the root and spine only
+    assert nothing.names == ("hips", "spine")  # the spine branches, so it stays
+    assert agreed([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])], Skeleton(joints[:2], [-1, 0], ["a", "b"])) is None
 
 
 def test_joints_settle_onto_the_nearest_point_of_the_curve_skeletons_bones() -> None:
@@ -241,5 +255,5 @@ def test_a_raised_copy_gate_samples_joints_at_the_priors_bone_ends() -> None:
 def test_joints_that_would_all_merge_on_the_curve_skeleton_stay_as_drawn() -> None:
     skeleton = five_joints()
     speck = Skeleton(np.array([[0, 0, 0], [0, 0, 0.005]]), [-1, 0], ["a", "b"])  # a blob's curve skeleton: under a merge
-    chosen = best_of([list(encode(skeleton, "spatial"))], "spatial", np.zeros((8, 6)), speck)
+    chosen = choose([list(encode(skeleton, "spatial"))] * 2, "spatial", np.zeros((8, 6)), speck)  # no vote on it
     assert len(chosen) == 5 and 100 * cd_j2j(chosen, skeleton) < 1.0  # within quantization

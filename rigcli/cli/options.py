@@ -18,7 +18,7 @@ def rigger_options(command: Callable) -> Callable:
         click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
                      help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline."),
         click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
-                     help="Skeletons the transformer draws, keeping the one nearest the curve skeleton; "
+                     help="Skeletons the transformer draws, keeping the curve skeleton's joints they agree on; "
                           "1 decodes greedily, as the paper."),
         click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
                      help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from rigcli.errors import RigcliError, SkeletonError
 from rigcli.eval.skeleton import chamfer
@@ -18,7 +19,7 @@ from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.prior import onto_curve, prior_bones
-from rigcli.skeleton.tokens import decode
+from rigcli.skeleton.tokens import BINS, decode
 from rigcli.training import read_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
@@ -26,6 +27,9 @@ TEMPERATURE, TOP_P = 1.0, 0.95  # of sampled skeletons: on data/rigged one draw 
 # Added to the copy gate's logit when sampling: the CPU-trained gate copies from the curve skeleton
 # less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).
 COPY_BOOST = 2.0
+# Of several draws, a curve-skeleton joint stays when a quarter of them put a joint within 6 bins of
+# it (`agreed`). Chosen on the same two sets, among 4, 6 bins x a quarter, a half x leaves kept or not.
+AGREEMENT_REACH, AGREEMENT_SHARE = 6 / BINS, 0.25
 
 
 def weights_path(ordering: str) -> Path:
@@ -52,16 +56,16 @@ def generate_skeleton(
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
     With `samples` 1 the first attempt is greedy, as the paper decodes; with more, each attempt
-    samples that many sequences side by side and keeps the skeleton nearest the mesh's curve
-    skeleton (`best_of`). Greedy decoding of a model trained on two cores piles joints into one
-    limb; sampling spreads them, and the curve skeleton, which knows where the limbs are, picks
-    among the draws, once their joints have settled onto it. Later attempts sample with the next
-    seeds. Raises `RigcliError` when every attempt fails.
+    samples that many sequences side by side and keeps the curve skeleton's joints the draws agree
+    on (`choose`). Greedy decoding of a model trained on two cores piles joints into one limb;
+    sampling spreads them, and the curve skeleton, which knows where the limbs are, holds what
+    they agree on together. Later attempts sample with the next seeds. Raises `RigcliError` when
+    every attempt fails.
     """
     cloud, curve, cube = model_inputs(mesh, model, seed)
     for attempt in range(attempts):
         sequences = draw(model, cloud, curve, samples, seed + attempt, greedy=samples == 1 and attempt == 0)
-        skeleton = best_of(sequences, ordering, cloud, curve)
+        skeleton = choose(sequences, ordering, cloud, curve)
         if skeleton is not None:
             return Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)
     raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")
@@ -91,16 +95,52 @@ def prior_input(model: SkeletonTransformer, curve: Skeleton) -> torch.Tensor | N
     return torch.tensor(prior_bones(curve, model.config.prior_bones), dtype=torch.float32)
 
 
-def best_of(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton) -> Skeleton | None:
-    """Of the skeletons the sequences make, their joints settled onto the curve skeleton, the one
-    whose joints are nearest (Chamfer) the curve skeleton's; None when none makes a skeleton."""
+def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton) -> Skeleton | None:
+    """One skeleton from the sequences drawn for a mesh, their joints settled onto its curve
+    skeleton: with several, the curve skeleton's joints they agree on (`agreed`); with one, or on
+    a blob's curve skeleton (shorter than the agreement's reach), or where too little is agreed
+    on, the draw whose joints are nearest (Chamfer) the curve skeleton's. None when no sequence
+    makes a skeleton."""
     skeletons = []
     for tokens in sequences:
         try:
             skeletons.append(tokens_to_skeleton(tokens, ordering, cloud, curve))
         except SkeletonError:
             continue
-    return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, curve.joints), default=None)
+    if not skeletons:
+        return None
+    curve_length = np.linalg.norm(np.subtract(*curve.joints[curve.bones.T]), axis=1).sum()
+    if len(skeletons) > 1 and curve_length > AGREEMENT_REACH:  # a blob's is shorter: all of it is near any joint
+        skeleton = agreed(skeletons, curve)
+        if skeleton is not None:
+            return skeleton
+    return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, curve.joints))
+
+
+def agreed(skeletons: list[Skeleton], curve: Skeleton, reach: float = AGREEMENT_REACH,
+           share: float = AGREEMENT_SHARE) -> Skeleton | None:
+    """The curve skeleton kept to the joints that at least `share` of the `skeletons` put a joint
+    within `reach` of, and to its root and branch points, which hold the tree together; a dropped
+    joint's children hang from its nearest kept ancestor. None when fewer than two joints stay.
+
+    Each draw of the CPU-trained model misses joints the others have or adds some, and keeping one
+    draw keeps its mistakes; what a quarter of them agree on is kept. On data/rigged the result
+    scores CD-J2J 5.59 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
+    """
+    support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < reach for skeleton in skeletons)
+    degree = np.bincount(curve.bones.ravel(), minlength=len(curve))
+    keep = (support >= share * len(skeletons)) | (degree > 2)
+    keep[curve.root] = True
+    if keep.sum() < 2:
+        return None
+    index = np.cumsum(keep) - 1
+    parents = []
+    for joint in np.flatnonzero(keep):
+        parent = curve.parents[joint]
+        while parent >= 0 and not keep[parent]:
+            parent = curve.parents[parent]
+        parents.append(index[parent] if parent >= 0 else -1)
+    return Skeleton(curve.joints[keep], np.array(parents), tuple(np.array(curve.names)[keep]))
 
 
 def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray, curve: Skeleton | None = None) -> Skeleton:
