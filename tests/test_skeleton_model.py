@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 import torch
 
+from rigcli.data.build import unit_cube_sample
+from rigcli.data.synth.generate import generate
 from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances
+from rigcli.io.npz import write_articulation_npz
 from rigcli.io.mesh import load_mesh
 from rigcli.layers import KVCache, farthest_points
 from rigcli.rig import Skeleton
@@ -20,7 +23,7 @@ from rigcli.skeleton.generate import agreed, choose, model_inputs
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
-from rigcli.skeleton.train import Example, make_batch, settled
+from rigcli.skeleton.train import Example, load_examples, make_batch, settled
 from rigcli.skeleton.tokens import BOS, decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
@@ -257,3 +260,19 @@ def test_joints_that_would_all_merge_on_the_curve_skeleton_stay_as_drawn() -> No
     speck = Skeleton(np.array([[0, 0, 0], [0, 0, 0.005]]), [-1, 0], ["a", "b"])  # a blob's curve skeleton: under a merge
     chosen = choose([list(encode(skeleton, "spatial"))] * 2, "spatial", np.zeros((8, 6)), speck)  # no vote on it
     assert len(chosen) == 5 and 100 * cd_j2j(chosen, skeleton) < 1.0  # within quantization
+
+
+def test_prior_cache_is_read_by_sample_and_gains_the_samples_it_lacks(tmp_path: Path) -> None:
+    rigs = [generate(seed, category).rig for seed, category in ((1, "humanoid"), (2, "quadruped"))]
+    samples = [unit_cube_sample(rig, f"s{i}", "synth") for i, rig in enumerate(rigs)]
+    data, cache = tmp_path / "data", tmp_path / "priors.pt"
+    data.mkdir()
+    write_articulation_npz(data / "a.npz", samples[:1])
+    first = load_examples(data, 100, (), 8, cache)
+    assert [e.uuid for e in first] == ["s0"] and first[0].prior.shape == (8, 6)
+    marked = {"s0": np.zeros((8, 6), np.float32)}  # a cached prior is read, never recomputed
+    torch.save(marked, cache)
+    write_articulation_npz(data / "b.npz", samples[1:])
+    both = {e.uuid: e.prior for e in load_examples(data, 100, (), 8, cache)}
+    assert not both["s0"].any() and np.abs(both["s1"]).max() > 0.1
+    assert sorted(torch.load(cache, weights_only=False)) == ["s0", "s1"]

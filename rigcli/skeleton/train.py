@@ -52,22 +52,23 @@ def paper_frame(example: Example) -> tuple[np.ndarray, Skeleton, np.ndarray | No
 
 def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bones: int, cache: Path) -> list[Example]:
     """The usable samples under `data`, with their curve-skeleton priors when `prior_bones` > 0:
-    computed once (a tenth of a second a model, on two processes) and then read from `cache`."""
-    compute = bool(prior_bones) and not cache.exists()
-    examples, meshes = [], []
+    read from `cache` (by sample id), and computed and added there for the samples it lacks (a
+    tenth of a second a model, on two processes), as when a run folder is reused with more data."""
+    priors = torch.load(cache, weights_only=False) if prior_bones and cache.exists() else {}
+    examples, missing = [], {}
     for s in iter_samples(data):
         if s.points is not None and len(s.rig.skeleton.bones) <= max_bones and not s.uuid.startswith(exclude):
             examples.append(Example(s.points, s.rig.skeleton, s.uuid))
-            if compute:
-                meshes.append((s.rig.mesh.vertices, s.rig.mesh.faces))
+            if prior_bones and s.uuid not in priors:
+                missing[s.uuid] = (s.rig.mesh.vertices, s.rig.mesh.faces)
     if not prior_bones:
         return examples
-    if compute:
-        log.info("computing curve-skeleton priors for %d samples", len(examples))
+    if missing:
+        log.info("computing curve-skeleton priors for %d samples", len(missing))
         with ProcessPoolExecutor(2) as pool:
-            priors = pool.map(geometric_prior, *zip(*meshes), itertools.repeat(prior_bones), chunksize=8)
-            torch.save({e.uuid: p.astype(np.float32) for e, p in zip(examples, priors)}, cache)
-    priors = torch.load(cache, weights_only=False)
+            computed = pool.map(geometric_prior, *zip(*missing.values()), itertools.repeat(prior_bones), chunksize=8)
+            priors.update((uuid, prior.astype(np.float32)) for uuid, prior in zip(missing, computed))
+        torch.save(priors, cache)
     return [Example(e.points, e.skeleton, e.uuid, priors[e.uuid]) for e in examples]
 
 
