@@ -28,7 +28,8 @@ TEMPERATURE, TOP_P = 1.0, 0.95  # of sampled skeletons: on data/rigged one draw 
 # less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).
 COPY_BOOST = 2.0
 # Of several draws, a curve-skeleton joint stays when a quarter of them put a joint within 6 bins of
-# it (`agreed`). Chosen on the same two sets, among 4, 6 bins x a quarter, a half x leaves kept or not.
+# it (`agreed`). Chosen on the same two sets among 16 settings: reach 4 or 6 bins, a quarter or a half,
+# 8 or 16 draws, leaves kept or not.
 AGREEMENT_REACH, AGREEMENT_SHARE = 6 / BINS, 0.25
 
 
