@@ -1,0 +1,64 @@
+"""Time to a skeleton for one mesh decimated to 20k faces, each way `rig` makes one.
+
+    python benchmarks/skeleton_time.py [--mesh ../shared/data/unrigged/magicarticulate_boy.obj] [--faces 20000]
+
+The issue's target: a 20k-face mesh gets its skeleton in under 5 s on this machine. Rows: both
+orderings with `rig`'s 8 draws and greedy (`--samples 1`), and the geometric baseline
+(`--generator geometric`), whose time is the ratio's denominator. Each is the skeleton stage alone
+(`generate_skeleton`: points, curve skeleton, encoder, decoding, the vote), best of 2, models
+loaded beforehand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from preprocess import SHARED, with_face_count
+from rigcli.io.mesh import load_mesh
+from rigcli.rig import Mesh
+from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
+from rigcli.skeleton.geometric import geometric_skeleton
+
+REPEATS = 2
+
+
+def best_time(function) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        result = function()
+        times.append(time.perf_counter() - start)
+    return min(times), result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--mesh", type=Path, default=SHARED / "data" / "unrigged" / "magicarticulate_boy.obj")
+    parser.add_argument("--faces", type=int, default=20_000)
+    args = parser.parse_args()
+    vertices, faces = with_face_count(load_mesh(args.mesh), args.faces)
+    mesh = Mesh(vertices, faces)
+
+    baseline, skeleton = best_time(lambda: geometric_skeleton(mesh.vertices, mesh.faces))
+    rows = [("geometric baseline", "-", baseline, len(skeleton))]
+    for ordering in ("spatial", "hier"):
+        model, _ = load_model(weights_path(ordering))
+        for samples in (8, 1):
+            seconds, skeleton = best_time(lambda: generate_skeleton(mesh, model, ordering, samples=samples))
+            rows.append((f"transformer, {ordering}", str(samples), seconds, len(skeleton)))
+
+    table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}")
+    for column in ("skeleton", "draws", "seconds", "× baseline", "joints"):
+        table.add_column(column, justify="left" if column == "skeleton" else "right")
+    for name, samples, seconds, joints in rows:
+        table.add_row(name, samples, f"{seconds:.2f}", f"{seconds / baseline:.1f}", str(joints))
+    Console(width=100).print(table)
+
+
+if __name__ == "__main__":
+    main()
