@@ -12,14 +12,19 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import TRAIN, requires_shared
 from rigcli.data.build import unit_cube_sample
+from rigcli.data.dataset import is_held_out
 from rigcli.data.synth.generate import generate
-from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances
-from rigcli.io.npz import write_articulation_npz
+from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances, skeleton_metrics
 from rigcli.io.mesh import load_mesh
+from rigcli.io.npz import write_articulation_npz
+from rigcli.io.rignet import read_rignet
 from rigcli.layers import KVCache, farthest_points
+from rigcli.pipeline import SAMPLES
+from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import agreed, choose, model_inputs
+from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, weights_path
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
@@ -276,3 +281,15 @@ def test_prior_cache_is_read_by_sample_and_gains_the_samples_it_lacks(tmp_path: 
     both = {e.uuid: e.prior for e in load_examples(data, 100, (), 8, cache)}
     assert not both["s0"].any() and np.abs(both["s1"]).max() > 0.1
     assert sorted(torch.load(cache, weights_only=False)) == ["s0", "s1"]
+
+
+@requires_shared
+def test_the_shipped_model_finds_a_held_out_artists_skeleton() -> None:
+    # quaternius_Pug is one of data/train's models held out of training. `rig`'s default decoding
+    # scores CD-J2J 5.9 there, the geometric baseline 5.85; mixed-up frames or a broken vote land far off.
+    assert is_held_out("quaternius_Pug", 3)
+    mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
+    truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
+    model, ordering = load_model(weights_path("spatial"))
+    skeleton = generate_skeleton(mesh, model, ordering, samples=SAMPLES)
+    assert skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))["cd_j2j"] < 7.0
