@@ -5,35 +5,23 @@
 The issue's target: a 20k-face mesh gets its skeleton in under 5 s on this machine. Rows: both
 orderings with `rig`'s 8 draws and greedy (`--samples 1`), and the geometric baseline
 (`--generator geometric`), whose time is the ratio's denominator. Each is the skeleton stage alone
-(`generate_skeleton`: points, curve skeleton, encoder, decoding, the vote), best of 2, models
-loaded beforehand.
+(`generate_skeleton`: points, curve skeleton, encoder, decoding, the vote), best of
+`preprocess.py`'s REPEATS runs, models loaded beforehand.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
-from preprocess import SHARED, with_face_count
+from preprocess import REPEATS, SHARED, best_time, with_face_count
 from rigcli.io.mesh import load_mesh
 from rigcli.rig import Mesh
 from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
 from rigcli.skeleton.geometric import geometric_skeleton
-
-REPEATS = 2
-
-
-def best_time(function) -> tuple[float, object]:
-    times, result = [], None
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        result = function()
-        times.append(time.perf_counter() - start)
-    return min(times), result
 
 
 def main() -> None:
@@ -42,14 +30,14 @@ def main() -> None:
     parser.add_argument("--faces", type=int, default=20_000)
     args = parser.parse_args()
     vertices, faces = with_face_count(load_mesh(args.mesh), args.faces)
-    mesh = Mesh(vertices, faces)
+    mesh = Mesh.from_arrays(vertices, faces)
 
-    baseline, skeleton = best_time(lambda: geometric_skeleton(mesh.vertices, mesh.faces))
+    baseline, skeleton = best_time(geometric_skeleton, vertices, faces)
     rows = [("geometric baseline", "-", baseline, len(skeleton))]
     for ordering in ("spatial", "hier"):
         model, _ = load_model(weights_path(ordering))
         for samples in (8, 1):
-            seconds, skeleton = best_time(lambda: generate_skeleton(mesh, model, ordering, samples=samples))
+            seconds, skeleton = best_time(generate_skeleton, mesh, model, ordering, 0, samples)
             rows.append((f"transformer, {ordering}", str(samples), seconds, len(skeleton)))
 
     table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}")
