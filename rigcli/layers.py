@@ -44,6 +44,10 @@ class KVCache:
         self.length = end
         return self.key[:, :, :end], self.value[:, :, :end]
 
+    def keep(self, rows: torch.Tensor) -> None:
+        """Keep only the batch rows `rows` (a boolean or index tensor)."""
+        self.key, self.value = self.key[rows], self.value[rows]
+
 
 class Attention(nn.Module):
     """Multi-head attention; `cache` holds this layer's past keys and values during generation."""

@@ -24,7 +24,7 @@ from rigcli.layers import KVCache, farthest_points
 from rigcli.pipeline import SAMPLES
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, weights_path
+from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, prior_input, weights_path
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
@@ -190,6 +190,25 @@ def test_side_by_side_decoding_matches_one_at_a_time() -> None:
     # Each row stops on its own: whole bones, at most max_bones of them, only bins.
     for tokens in sampled:
         assert len(tokens) % 6 == 0 and 0 < len(tokens) <= 6 * TINY_GUIDED.max_bones and max(tokens) < 128
+
+
+def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() -> None:
+    model, _ = load_model(weights_path("spatial"))
+    mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
+    cloud, curve, _ = model_inputs(mesh, model)
+    points, prior = torch.tensor(cloud, dtype=torch.float32), prior_input(model, curve)
+    sampled = model.generate(points, prior, count=6, temperature=1.0, top_k=3, generator=torch.Generator().manual_seed(0))
+    assert len({len(tokens) for tokens in sampled}) > 2
+    # Every bin drawn is among the top 3 that a full pass over its own row gives: no row was
+    # decoded from another's cache after the batch shrank.
+    shape, encoded = model.condition(points[None], prior[None])
+    for tokens in sampled:
+        inputs = torch.tensor([[BOS, *tokens]])
+        with torch.no_grad():
+            hidden = model.decode(torch.cat([shape, model.embed(inputs)], dim=1), 0, unplaced=encoded.bones)
+            log_probs = model.log_probs(hidden[:, -inputs.shape[1] : -1], 0, encoded, inputs)[0]
+        top3 = log_probs[:, :128].topk(3, dim=-1).indices
+        assert (top3 == torch.tensor(tokens)[:, None]).any(dim=1).all()
 
 
 def test_the_copy_head_follows_the_coordinates_already_written() -> None:

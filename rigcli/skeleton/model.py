@@ -149,19 +149,31 @@ class SkeletonTransformer(nn.Module):
         inputs = torch.full((count, 1), BOS, device=points.device)
         hidden = self.decode(torch.cat([shape, self.embed(inputs)], dim=1), 0, caches,
                              None if encoded is None else encoded.bones)
-        lengths = torch.full((count,), TOKENS_PER_BONE * self.config.max_bones, device=points.device)
+        sequences: list[list[int]] = [[] for _ in range(count)]
+        rows = torch.arange(count)  # the draws still being decoded
         for step in range(TOKENS_PER_BONE * self.config.max_bones):
             log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs, copy_boost)[:, -1]
             allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
             allowed[:BINS] = True
             allowed[EOS] = step % TOKENS_PER_BONE == 0 and step > 0
             tokens = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
-            lengths = torch.where((tokens == EOS) & (lengths > step), step, lengths)
-            if (lengths <= step).all():
-                break
-            inputs = torch.cat([inputs, tokens[:, None]], dim=1)  # a finished row runs on unread
+            ended = tokens == EOS
+            for row, sequence in zip(rows[ended].tolist(), inputs[ended]):
+                sequences[row] = sequence[1:].tolist()
+            if ended.all():
+                return sequences
+            if ended.any():  # drop the ended rows: the batch waits on its longest draw, often alone
+                going = ~ended
+                rows, inputs, tokens = rows[going], inputs[going], tokens[going]
+                if encoded is not None:
+                    encoded = Prior(encoded.bones[going], encoded.keys[going], encoded.bins[going])
+                for cache in caches:
+                    cache.keep(going)
+            inputs = torch.cat([inputs, tokens[:, None]], dim=1)
             hidden = self.decode(self.embed(tokens[:, None]), shape.shape[1] + 1 + step, caches)
-        return [row[1 : 1 + length].tolist() for row, length in zip(inputs, lengths.tolist())]
+        for row, sequence in zip(rows.tolist(), inputs):  # these reached the bone cap
+            sequences[row] = sequence[1:].tolist()
+        return sequences
 
 
 @dataclass
