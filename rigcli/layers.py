@@ -45,8 +45,11 @@ class KVCache:
         return self.key[:, :, :end], self.value[:, :, :end]
 
     def keep(self, rows: torch.Tensor) -> None:
-        """Keep only the batch rows `rows` (a boolean or index tensor)."""
-        self.key, self.value = self.key[rows], self.value[rows]
+        """Keep only the batch rows `rows` (ascending indices), moved to the front of the same
+        buffers; only the positions filled so far are copied."""
+        for buffer in (self.key, self.value):
+            buffer[: len(rows), :, : self.length] = buffer[rows, :, : self.length]
+        self.key, self.value = self.key[: len(rows)], self.value[: len(rows)]
 
 
 class Attention(nn.Module):

@@ -42,7 +42,7 @@ def random_prior(config: SkeletonModelConfig, batch: int = 1) -> torch.Tensor | 
     return torch.rand(batch, config.prior_bones, 6) - 0.5 if config.prior_bones else None
 
 
-def test_kv_cache_returns_every_position_so_far_and_refuses_more_than_it_holds() -> None:
+def test_kv_cache_returns_every_position_so_far_keeps_the_rows_asked_and_refuses_more_than_it_holds() -> None:
     cache = KVCache(5)
     first, second = torch.rand(2, 3, 3, 4), torch.rand(2, 3, 2, 4)
     cache.extend(first, -first)
@@ -50,6 +50,11 @@ def test_kv_cache_returns_every_position_so_far_and_refuses_more_than_it_holds()
     assert torch.equal(key, torch.cat([first, second], dim=2)) and torch.equal(value, -key)
     with pytest.raises(ValueError):
         cache.extend(second[:, :, :1], second[:, :, :1])
+    cache = KVCache(5)
+    cache.extend(first, -first)
+    cache.keep(torch.tensor([1]))
+    key, value = cache.extend(second[1:, :, :1], -second[1:, :, :1])
+    assert torch.equal(key, torch.cat([first[1:], second[1:, :, :1]], dim=2)) and torch.equal(value, -key)
 
 
 @CONFIGS

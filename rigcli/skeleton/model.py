@@ -163,7 +163,7 @@ class SkeletonTransformer(nn.Module):
             if ended.all():
                 return sequences
             if ended.any():  # drop the ended rows: the batch waits on its longest draw, often alone
-                going = ~ended
+                going = torch.nonzero(~ended)[:, 0]
                 rows, inputs, tokens = rows[going], inputs[going], tokens[going]
                 if encoded is not None:
                     encoded = Prior(encoded.bones[going], encoded.keys[going], encoded.bins[going])
