@@ -6,13 +6,16 @@ The issue's target: a 20k-face mesh gets its skeleton in under 5 s on this machi
 orderings with `rig`'s 8 draws and greedy (`--samples 1`), and the geometric baseline
 (`--generator geometric`), whose time is the ratio's denominator. Each is the skeleton stage alone
 (`generate_skeleton`: points, curve skeleton, encoder, decoding, the vote), best of
-`preprocess.py`'s REPEATS runs, models loaded beforehand.
+`preprocess.py`'s REPEATS runs, models loaded beforehand, for each of `--seeds` seeds: the time
+depends on the draws, since decoding lasts until the longest of them ends.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+import numpy as np
 
 from rich.console import Console
 from rich.table import Table
@@ -28,23 +31,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mesh", type=Path, default=SHARED / "data" / "unrigged" / "magicarticulate_boy.obj")
     parser.add_argument("--faces", type=int, default=20_000)
+    parser.add_argument("--seeds", type=int, default=6)
     args = parser.parse_args()
     vertices, faces = with_face_count(load_mesh(args.mesh), args.faces)
     mesh = Mesh.from_arrays(vertices, faces)
 
     baseline, skeleton = best_time(geometric_skeleton, vertices, faces)
-    rows = [("geometric baseline", "-", baseline, len(skeleton))]
+    rows = [("geometric baseline", "-", [baseline], len(skeleton))]
     for ordering in ("spatial", "hier"):
         model, _ = load_model(weights_path(ordering))
         for samples in (8, 1):
-            seconds, skeleton = best_time(generate_skeleton, mesh, model, ordering, 0, samples)
-            rows.append((f"transformer, {ordering}", str(samples), seconds, len(skeleton)))
+            runs = [best_time(generate_skeleton, mesh, model, ordering, seed, samples) for seed in range(args.seeds)]
+            rows.append((f"transformer, {ordering}", str(samples), [seconds for seconds, _ in runs], len(runs[0][1])))
 
-    table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}")
-    for column in ("skeleton", "draws", "seconds", "× baseline", "joints"):
+    table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}, seeds 0-{args.seeds - 1}")
+    for column in ("skeleton", "draws", "median s", "slowest s", "× baseline", "joints (seed 0)"):
         table.add_column(column, justify="left" if column == "skeleton" else "right")
     for name, samples, seconds, joints in rows:
-        table.add_row(name, samples, f"{seconds:.2f}", f"{seconds / baseline:.1f}", str(joints))
+        median = float(np.median(seconds))
+        table.add_row(name, samples, f"{median:.2f}", f"{max(seconds):.2f}", f"{median / baseline:.1f}", str(joints))
     Console(width=100).print(table)
 
 
