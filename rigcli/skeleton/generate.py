@@ -129,7 +129,7 @@ def agreed(skeletons: list[Skeleton], curve: Skeleton, reach: float = AGREEMENT_
 
     Each draw of the CPU-trained model misses joints the others have or adds some, and keeping one
     draw keeps its mistakes; what a quarter of them agree on is kept. On data/rigged the result
-    scores CD-J2J 5.58 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
+    scores CD-J2J 5.59 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
     """
     support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < reach for skeleton in skeletons)
     degree = np.bincount(curve.bones.ravel(), minlength=len(curve))
