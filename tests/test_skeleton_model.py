@@ -206,7 +206,8 @@ def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() ->
     assert len({len(tokens) for tokens in sampled}) > 2
     # Every bin drawn is among the top 3 that a full pass over its own row gives: no row was
     # decoded from another's cache after the batch shrank.
-    shape, encoded = model.condition(points[None], prior[None])
+    with torch.no_grad():
+        shape, encoded = model.condition(points[None], prior[None])
     for tokens in sampled:
         inputs = torch.tensor([[BOS, *tokens]])
         with torch.no_grad():

@@ -23,9 +23,9 @@ from rigcli.skeleton.tokens import BINS, decode
 from rigcli.training import read_checkpoint
 
 WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
-# Of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9. Hotter than 1,
-# the 8 draws the vote reads spread over more of the shape: on the tuning sets 1.2 scored better
-# than 1.0 in 11 of 12 batches of draws (both sets, 4 seeds spatial, 2 hier) and tied in one.
+# Of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9. For the vote
+# over 8 draws, 1.2 scored better than 1.0 on the tuning sets in 11 of 12 batches of draws (both
+# sets, 4 seeds spatial, 2 hier) and tied in one; it keeps a joint or two more (weights/README.md).
 TEMPERATURE, TOP_P = 1.2, 0.95
 # Added to the copy gate's logit when sampling: the CPU-trained gate copies from the curve skeleton
 # less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).

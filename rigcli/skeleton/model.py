@@ -158,11 +158,11 @@ class SkeletonTransformer(nn.Module):
             allowed[EOS] = step % TOKENS_PER_BONE == 0 and step > 0
             tokens = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
             ended = tokens == EOS
-            for row, sequence in zip(rows[ended].tolist(), inputs[ended]):
-                sequences[row] = sequence[1:].tolist()
-            if ended.all():
-                return sequences
             if ended.any():  # drop the ended rows: the batch waits on its longest draw, often alone
+                for row, sequence in zip(rows[ended].tolist(), inputs[ended]):
+                    sequences[row] = sequence[1:].tolist()
+                if ended.all():
+                    return sequences
                 going = torch.nonzero(~ended)[:, 0]
                 rows, inputs, tokens = rows[going], inputs[going], tokens[going]
                 if encoded is not None:
