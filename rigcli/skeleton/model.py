@@ -151,12 +151,13 @@ class SkeletonTransformer(nn.Module):
                              None if encoded is None else encoded.bones)
         sequences: list[list[int]] = [[] for _ in range(count)]
         rows = torch.arange(count)  # the draws still being decoded
+        within_bone = torch.arange(VOCAB_SIZE, device=points.device) >= BINS  # masked: only bins
+        between_bones = within_bone.clone()
+        between_bones[EOS] = False
         for step in range(TOKENS_PER_BONE * self.config.max_bones):
             log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs, copy_boost)[:, -1]
-            allowed = torch.zeros(VOCAB_SIZE, dtype=torch.bool, device=log_probs.device)
-            allowed[:BINS] = True
-            allowed[EOS] = step % TOKENS_PER_BONE == 0 and step > 0
-            tokens = pick(log_probs.masked_fill(~allowed, -math.inf), temperature, top_k, top_p, generator)
+            masked = between_bones if step % TOKENS_PER_BONE == 0 and step > 0 else within_bone
+            tokens = pick(log_probs.masked_fill(masked, -math.inf), temperature, top_k, top_p, generator)
             ended = tokens == EOS
             if ended.any():  # drop the ended rows: the batch waits on its longest draw, often alone
                 for row, sequence in zip(rows[ended].tolist(), inputs[ended]):
