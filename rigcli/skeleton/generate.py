@@ -16,7 +16,7 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.postprocess import postprocess
+from rigcli.skeleton.postprocess import postprocess, pruned
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.tokens import BINS, decode
@@ -132,19 +132,8 @@ def agreed(skeletons: list[Skeleton], curve: Skeleton, reach: float = AGREEMENT_
     scores CD-J2J 5.59 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
     """
     support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < reach for skeleton in skeletons)
-    degree = np.bincount(curve.bones.ravel(), minlength=len(curve))
-    keep = (support >= share * len(skeletons)) | (degree > 2)
-    keep[curve.root] = True
-    if keep.sum() < 2:
-        return None
-    index = np.cumsum(keep) - 1
-    parents = []
-    for joint in np.flatnonzero(keep):
-        parent = curve.parents[joint]
-        while parent >= 0 and not keep[parent]:
-            parent = curve.parents[parent]
-        parents.append(index[parent] if parent >= 0 else -1)
-    return Skeleton(curve.joints[keep], np.array(parents), tuple(np.array(curve.names)[keep]))
+    kept = pruned(curve, support >= share * len(skeletons))
+    return kept if len(kept) >= 2 else None
 
 
 def tokens_to_skeleton(tokens: list[int], ordering: str, cloud: np.ndarray, curve: Skeleton | None = None) -> Skeleton:

@@ -71,3 +71,19 @@ def spanning_tree(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
     np.fill_diagonal(weights, 0.0)
     tree = minimum_spanning_tree(scipy.sparse.csr_matrix(np.triu(weights))).tocoo()
     return np.stack([tree.row, tree.col], axis=1).reshape(-1, 2)
+
+
+def pruned(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
+    """The skeleton kept to the joints `keep` `(J,)` marks, its root and its branch points, which
+    hold the tree together; a dropped joint's children hang from its nearest kept ancestor."""
+    degree = np.bincount(skeleton.bones.ravel(), minlength=len(skeleton))
+    keep = np.asarray(keep, bool) | (degree > 2)
+    keep[skeleton.root] = True
+    index = np.cumsum(keep) - 1
+    parents = []
+    for joint in np.flatnonzero(keep):
+        parent = skeleton.parents[joint]
+        while parent >= 0 and not keep[parent]:
+            parent = skeleton.parents[parent]
+        parents.append(index[parent] if parent >= 0 else -1)
+    return Skeleton(skeleton.joints[keep], np.array(parents), tuple(np.array(skeleton.names)[keep]))
