@@ -6,7 +6,9 @@ For every NAME.obj + NAME_rig.txt in the folder: the curve skeleton of the voxel
 (`rigcli.skeleton.geometric`) scored against the artist's skeleton by CD-J2J, CD-J2B and CD-B2B (x100
 in the unit cube of the mesh), with joint counts and seconds per model; and, as the floor any
 skeleton must clear, a chain of `LINE_JOINTS` joints straight up through the mesh's centroid, which
-knows nothing of the shape but its height. Literature on ModelsResource,
+knows nothing of the shape but its height. CD-J2J falls as joints are added along the same bones, so
+the baseline is also scored with every bone halved (a joint at its midpoint): a skeleton is only
+better than the baseline at a like joint count. Literature on ModelsResource,
 CD-J2J: a geometric heuristic 4.7, Pinocchio 6.85, RigNet 4.14, MagicArticulate 3.34. Tune on
 data/train; data/rigged is the test set.
 """
@@ -26,7 +28,7 @@ from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.rig import Skeleton
+from rigcli.rig import Skeleton, default_names
 from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
@@ -50,8 +52,21 @@ def evaluate(folder: Path, name: str, resolution: int) -> dict:
     seconds = time.perf_counter() - start
     cube = UnitCube.fit(mesh.vertices)
     line = {f"line_{key}": value for key, value in skeleton_metrics(centre_line(mesh.vertices), truth, cube).items()}
+    halved = halved_bones(predicted)
     return {"joints": len(predicted), "truth_joints": len(truth), "seconds": seconds,
-            **skeleton_metrics(predicted, truth, cube), **line}
+            **skeleton_metrics(predicted, truth, cube), **line,
+            "halved_joints": len(halved), "halved_cd_j2j": skeleton_metrics(halved, truth, cube)["cd_j2j"]}
+
+
+def halved_bones(skeleton: Skeleton) -> Skeleton:
+    """The skeleton with a joint added at the middle of every bone: the same bones, twice the joints."""
+    joints, parents = list(skeleton.joints), list(skeleton.parents)
+    for child, parent in enumerate(skeleton.parents):
+        if parent >= 0:
+            joints.append((skeleton.joints[child] + skeleton.joints[parent]) / 2)
+            parents.append(parent)
+            parents[child] = len(joints) - 1
+    return Skeleton(np.array(joints), np.array(parents), default_names(len(joints)))
 
 
 def centre_line(vertices: np.ndarray, count: int = LINE_JOINTS) -> Skeleton:
@@ -70,16 +85,18 @@ def main() -> None:
     args = parser.parse_args()
 
     rows = {name: evaluate(args.data, name, args.resolution) for name in model_names(args.data, args.limit)}
-    columns = ("joints", "truth_joints", "seconds", *METRICS, *(f"line_{key}" for key in METRICS))
+    columns = ("joints", "truth_joints", "halved_joints", "seconds", *METRICS, "halved_cd_j2j",
+               *(f"line_{key}" for key in METRICS))
     mean = {key: float(np.mean([row[key] for row in rows.values()])) for key in columns}
 
     table = Table(title=f"geometric skeleton baseline (resolution {args.resolution}) and the centre line "
                         f"({LINE_JOINTS} joints), on {args.data}")
-    for column in ("model", "J", "GT J", "s", "CD-J2J", "CD-J2B", "CD-B2B", "line J2J", "line J2B", "line B2B"):
+    for column in ("model", "J", "GT J", "halved J", "s", "CD-J2J", "CD-J2B", "CD-B2B", "halved J2J",
+                   "line J2J", "line J2B", "line B2B"):
         table.add_column(column, justify="left" if column == "model" else "right")
     for name, row in [*rows.items(), ("mean", mean)]:
-        table.add_row(name, *(f"{row[key]:.0f}" for key in columns[:2]), *(f"{row[key]:.2f}" for key in columns[2:]))
-    Console(width=140).print(table)
+        table.add_row(name, *(f"{row[key]:.0f}" for key in columns[:3]), *(f"{row[key]:.2f}" for key in columns[3:]))
+    Console(width=160).print(table)
     if args.json:
         args.json.write_text(json.dumps({"resolution": args.resolution, "models": rows, "mean": mean}, indent=1))
 
