@@ -3,7 +3,7 @@
     python benchmarks/skeleton.py [--model weights/skeleton_spatial.pt] [--data ../shared/data/rigged]
 
 Per model: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its `_rig.txt`,
-point (and prior) preparation and encoder time, decoding speed in tokens per second, and the process's
+point (and prior) preparation, joint selection and encoder time, decoding speed in tokens per second, and the process's
 peak resident memory at the end.
 """
 
@@ -28,6 +28,8 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.pipeline import SAMPLES
 from rigcli.skeleton.generate import choose, draw, load_model, model_inputs, prior_input, weights_path
+from rigcli.skeleton.select import WEIGHTS as SELECTOR
+from rigcli.skeleton.select import load_selector, selected
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -38,9 +40,12 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--samples", type=int, default=SAMPLES,
                         help="skeletons drawn side by side, the curve skeleton's joints they agree on kept; 1: greedy")
+    parser.add_argument("--selector", type=Path, default=SELECTOR,
+                        help="joint selector whose kept curve joints the draws vote on; a missing file: none")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     model, ordering = load_model(args.model)
+    selector = load_selector(args.selector) if args.selector.is_file() else None
     torch.set_grad_enabled(False)
 
     rows = {}
@@ -52,12 +57,14 @@ def main() -> None:
         start = time.perf_counter()
         cloud, curve, cube = model_inputs(mesh, model)
         prepared = time.perf_counter()
+        candidates = curve if selector is None else selected(selector, curve, cloud)
+        chosen = time.perf_counter()
         prior = prior_input(model, curve)
         model.condition(torch.tensor(cloud, dtype=torch.float32)[None], None if prior is None else prior[None])
         encoded = time.perf_counter()
         sequences = draw(model, cloud, curve, args.samples, seed=0, greedy=args.samples == 1)
         decoded = time.perf_counter()
-        skeleton = choose(sequences, ordering, cloud, curve)
+        skeleton = choose(sequences, ordering, cloud, curve, candidates)
         if skeleton is None:
             scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
         else:
@@ -68,13 +75,15 @@ def main() -> None:
             "joints": len(skeleton) if skeleton else 0,
             "true_joints": len(truth),
             "prepare_s": prepared - start,
-            "encoder_s": encoded - prepared,
+            "select_s": chosen - prepared,
+            "encoder_s": encoded - chosen,
             "tokens_per_s": sum(map(len, sequences)) / max(decoded - encoded, 1e-9),
             "total_s": time.perf_counter() - start,
         }
 
-    table = Table(title=f"{args.model.name} ({ordering}), {args.samples} draws, on {args.data}")
-    columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "prepare_s", "encoder_s", "tokens_per_s", "total_s"]
+    voted_on = "the whole curve skeleton" if selector is None else args.selector.name
+    table = Table(title=f"{args.model.name} ({ordering}), {args.samples} draws voting on {voted_on}, on {args.data}")
+    columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "prepare_s", "select_s", "encoder_s", "tokens_per_s", "total_s"]
     table.add_column("model")
     for column in columns:
         table.add_column(column, justify="right")

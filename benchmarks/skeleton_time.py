@@ -5,9 +5,9 @@
 The issue's target: a 20k-face mesh gets its skeleton in under 5 s on this machine. Rows: both
 orderings with `rig`'s 8 draws and greedy (`--samples 1`), and the geometric baseline
 (`--generator geometric`), whose time is the ratio's denominator. Each is the skeleton stage alone
-(`generate_skeleton`: points, curve skeleton, encoder, decoding, the vote), best of
-`preprocess.py`'s REPEATS runs, models loaded beforehand, for each of `--seeds` seeds: the time
-depends on the draws, since decoding lasts until the longest of them ends.
+(`generate_skeleton`: points, curve skeleton, the joint selector when installed, encoder,
+decoding, the vote), best of `preprocess.py`'s REPEATS runs, models loaded beforehand, for each of
+`--seeds` seeds: the time depends on the draws, since decoding lasts until the longest of them ends.
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from rigcli.io.mesh import load_mesh
 from rigcli.rig import Mesh
 from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
 from rigcli.skeleton.geometric import geometric_skeleton
+from rigcli.skeleton.select import WEIGHTS as SELECTOR
+from rigcli.skeleton.select import load_selector
 
 
 def main() -> None:
@@ -37,10 +39,12 @@ def main() -> None:
 
     baseline, skeleton = best_time(geometric_skeleton, vertices, faces)
     rows = [("geometric baseline", "-", [baseline], len(skeleton))]
+    selector = load_selector(SELECTOR) if SELECTOR.is_file() else None
     for ordering in ("spatial", "hier"):
         model, _ = load_model(weights_path(ordering))
         for samples in (8, 1):
-            runs = [best_time(generate_skeleton, mesh, model, ordering, seed, samples) for seed in range(args.seeds)]
+            runs = [best_time(generate_skeleton, mesh, model, ordering, seed, samples, 4, selector)
+                    for seed in range(args.seeds)]
             rows.append((f"transformer, {ordering}", str(samples), [seconds for seconds, _ in runs], len(runs[0][1])))
 
     table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}, seeds 0-{args.seeds - 1}")

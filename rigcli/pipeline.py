@@ -14,6 +14,7 @@ from rigcli.skinning.geodesic import geodesic_prior
 
 if TYPE_CHECKING:
     from rigcli.skeleton.model import SkeletonTransformer
+    from rigcli.skeleton.select import JointSelector
     from rigcli.skinning.model import SkinningDenoiser
 
 SKINNINGS = ("diffusion", "prior")
@@ -65,7 +66,8 @@ class Rigger:
             return geometric_skeleton(mesh.vertices, mesh.faces)
         from rigcli.skeleton.generate import generate_skeleton
 
-        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed, self.samples)
+        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed, self.samples,
+                                 selector=self.joint_selector)
 
     @cached_property
     def skeleton_model(self) -> SkeletonTransformer:
@@ -79,6 +81,14 @@ class Rigger:
                 "give one yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
         return load_model(path)[0]
+
+    @cached_property
+    def joint_selector(self) -> JointSelector | None:
+        """The shipped joint selector, or None where weights/selector.pt is missing: the transformer's
+        draws then agree on the whole curve skeleton."""
+        from rigcli.skeleton.select import WEIGHTS, load_selector
+
+        return load_selector(WEIGHTS) if WEIGHTS.is_file() else None
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:

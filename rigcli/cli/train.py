@@ -1,4 +1,4 @@
-"""`rig-train skeleton --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train skeleton|selector|skin --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train skeleton ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -15,6 +15,7 @@ import torch
 from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.skeleton.model import SkeletonModelConfig
+from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
@@ -127,6 +128,27 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
         model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
     train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
                    max_samples=max_samples, queries=queries, workers=workers, init=init)
+
+
+@command.command()
+@training_options(batch_size=32)
+@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/selector"), show_default=True,
+              help="Run folder: checkpoints, train.log and the cached curve skeletons.")
+@click.option("--width", default=SelectorConfig.width, show_default=True)
+@click.option("--layers", default=SelectorConfig.layers, show_default=True)
+@click.option("--validation-percent", default=20, show_default=True,
+              help="Source models held out (with their posed copies) to validate on.")
+def selector(data: Path, out: Path, device: str, width: int, layers: int, validation_percent: int,
+             exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the joint selector, which keeps the curve skeleton's joints artists keep; resumes like `skeleton`."""
+    from rigcli.skeleton.train_selector import train_selector
+
+    if init is not None:
+        model_config = SelectorConfig(**read_checkpoint(init, "selector")[1])
+    else:
+        model_config = SelectorConfig(width=width, layers=layers)
+    train_selector(data, out, model_config, TrainConfig(**train_options), device,
+                   validation_percent=validation_percent, exclude=exclude_prefix, init=init)
 
 
 @command.command()

@@ -19,6 +19,7 @@ from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess, pruned
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.prior import onto_curve, prior_bones
+from rigcli.skeleton.select import JointSelector, selected
 from rigcli.skeleton.tokens import BINS, decode
 from rigcli.training import read_checkpoint
 
@@ -56,6 +57,7 @@ def generate_skeleton(
     seed: int = 0,
     samples: int = 1,
     attempts: int = 4,
+    selector: JointSelector | None = None,
 ) -> Skeleton:
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
@@ -63,13 +65,15 @@ def generate_skeleton(
     samples that many sequences side by side and keeps the curve skeleton's joints the draws agree
     on (`choose`). Greedy decoding of a model trained on two cores piles joints into one limb;
     sampling spreads them, and the curve skeleton, which knows where the limbs are, holds what
-    they agree on together. Later attempts sample with the next seeds. Raises `RigcliError` when
-    every attempt fails.
+    they agree on together. With a `selector` (select.py), only the curve joints it keeps are
+    candidates for that agreement. Later attempts sample with the next seeds. Raises `RigcliError`
+    when every attempt fails.
     """
     cloud, curve, cube = model_inputs(mesh, model, seed)
+    candidates = curve if selector is None else selected(selector, curve, cloud)
     for attempt in range(attempts):
         sequences = draw(model, cloud, curve, samples, seed + attempt, greedy=samples == 1 and attempt == 0)
-        skeleton = choose(sequences, ordering, cloud, curve)
+        skeleton = choose(sequences, ordering, cloud, curve, candidates)
         if skeleton is not None:
             return Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)
     raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")
@@ -99,12 +103,14 @@ def prior_input(model: SkeletonTransformer, curve: Skeleton) -> torch.Tensor | N
     return torch.tensor(prior_bones(curve, model.config.prior_bones), dtype=torch.float32)
 
 
-def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton) -> Skeleton | None:
+def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: Skeleton,
+           candidates: Skeleton | None = None) -> Skeleton | None:
     """One skeleton from the sequences drawn for a mesh, their joints settled onto its curve
-    skeleton: with several, the curve skeleton's joints they agree on (`agreed`); with one, or on
-    a blob's curve skeleton (shorter than the agreement's reach), or where too little is agreed
-    on, the draw whose joints are nearest (Chamfer) the curve skeleton's. None when no sequence
-    makes a skeleton."""
+    skeleton: with several, the `candidates` joints (the curve skeleton's, or those a selector
+    kept of them) they agree on (`agreed`); with one, or on a blob's curve skeleton (shorter than
+    the agreement's reach), or where too little is agreed on, the draw whose joints are nearest
+    (Chamfer) the candidates. None when no sequence makes a skeleton."""
+    candidates = curve if candidates is None else candidates
     skeletons = []
     for tokens in sequences:
         try:
@@ -115,10 +121,10 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
         return None
     curve_length = np.linalg.norm(np.subtract(*curve.joints[curve.bones.T]), axis=1).sum()
     if len(skeletons) > 1 and curve_length > AGREEMENT_REACH:  # a blob's is shorter: all of it is near any joint
-        skeleton = agreed(skeletons, curve)
+        skeleton = agreed(skeletons, candidates)
         if skeleton is not None:
             return skeleton
-    return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, curve.joints))
+    return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, candidates.joints))
 
 
 def agreed(skeletons: list[Skeleton], curve: Skeleton, reach: float = AGREEMENT_REACH,

@@ -1,0 +1,136 @@
+"""Which of the curve skeleton's joints an artist would keep: a small learned selector.
+
+The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
+runs long: about 40 joints where artists place 21. Keeping only its joints that lie near an
+artist's joint would score CD-J2J 4.5 rather than 5.5 on data/rigged (weights/README.md), and the
+skeleton transformer, trained on two cores, does not learn that choice. This model learns it
+directly: a few self-attention layers over the curve skeleton's joints, each described by where it
+is and by what the shape and the curve look like around it, say which joints to keep.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse
+import torch
+import torch.nn as nn
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from rigcli.layers import Block, fourier_features, fourier_frequencies
+from rigcli.rig import Skeleton
+from rigcli.skeleton.postprocess import pruned
+from rigcli.training import read_checkpoint
+
+WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "selector.pt"
+# Neighbours of a joint among the surface points whose distances say how thick the body is there.
+NEIGHBOURS = (1, 8, 32)
+FEATURES = 4 + len(NEIGHBOURS) + 7
+
+
+@dataclass
+class SelectorConfig:
+    width: int = 128
+    heads: int = 4
+    layers: int = 4
+    frequencies: int = 8
+    # The surface points the features are measured on: their spacing sets the neighbours' distances.
+    points: int = 4096
+    # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins).
+    reach: float = 0.0625
+    # Joints whose probability is above this are kept (chosen on held-out artist rigs).
+    threshold: float = 0.2
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class JointSelector(nn.Module):
+    """Logits `(B,J)` that each joint of a curve skeleton is one an artist keeps."""
+
+    def __init__(self, config: SelectorConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.register_buffer("frequencies", fourier_frequencies(config.frequencies), persistent=False)
+        self.embed = nn.Linear(3 + 6 * config.frequencies + FEATURES, config.width)
+        self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.layers))
+        self.head = nn.Sequential(nn.LayerNorm(config.width), nn.Linear(config.width, 1))
+
+    def forward(self, positions: torch.Tensor, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """`positions` `(B,J,3)` about the cloud's centroid, `features` `(B,J,FEATURES)`, `mask` `(B,J)`
+        False for padding."""
+        x = self.embed(torch.cat([positions, fourier_features(positions, self.frequencies), features], dim=-1))
+        for block in self.blocks:
+            x = block(x, mask=mask)
+        return self.head(x)[..., 0]
+
+
+def joint_features(curve: Skeleton, cloud: np.ndarray) -> np.ndarray:
+    """`(J,FEATURES)` for each curve joint: its degree (one-hot: none, 1, 2, more); its distances to
+    the `NEIGHBOURS` nearest of the surface points `cloud` `(N,3+)`; its shortest and longest bone;
+    the cosine of its bend when it is inside a branch; its distances along the curve to the nearest
+    tip and junction; its distance from the centroid; and the curve's joint count / 50."""
+    joints, bones = curve.joints, curve.bones
+    count = len(joints)
+    degree = np.bincount(bones.ravel(), minlength=count)
+    thickness = cKDTree(cloud[:, :3]).query(joints, k=list(NEIGHBOURS))[0]
+    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1)
+    ends = np.concatenate([bones[:, 0], bones[:, 1]])
+    shortest, longest = np.full(count, np.inf), np.zeros(count)
+    np.minimum.at(shortest, ends, np.tile(lengths, 2))
+    np.maximum.at(longest, ends, np.tile(lengths, 2))
+    shortest[degree == 0] = 0.0
+    bend = np.zeros(count)
+    for joint in np.flatnonzero(degree == 2):
+        first, second = joints[np.concatenate([bones[bones[:, 0] == joint, 1], bones[bones[:, 1] == joint, 0]])] - joints[joint]
+        bend[joint] = first @ second / max(np.linalg.norm(first) * np.linalg.norm(second), 1e-9)
+    graph = scipy.sparse.csr_matrix((np.tile(lengths, 2), (ends, np.concatenate([bones[:, 1], bones[:, 0]]))), (count, count))
+    along = dijkstra(graph, directed=False)
+    # 2 is beyond any path inside the unit cube's curve skeleton: "none there".
+    to_tip = along[:, degree == 1].min(axis=1) if (degree == 1).any() else np.full(count, 2.0)
+    to_junction = along[:, degree >= 3].min(axis=1) if (degree >= 3).any() else np.full(count, 2.0)
+    centre = cloud[:, :3].mean(axis=0)
+    return np.column_stack([
+        np.eye(4)[np.minimum(degree, 3)], thickness, shortest, longest, bend, to_tip, to_junction,
+        np.linalg.norm(joints - centre, axis=1), np.full(count, count / 50),
+    ]).astype(np.float32)
+
+
+def padded(positions: list[np.ndarray], features: list[np.ndarray]) -> tuple[torch.Tensor, ...]:
+    """`(positions (B,J,3), features (B,J,FEATURES), mask (B,J))` from each curve's joint positions
+    about its cloud's centroid and `joint_features`, padded to the longest."""
+    size = max(len(p) for p in positions)
+    batch_positions, batch_features = torch.zeros(len(positions), size, 3), torch.zeros(len(positions), size, FEATURES)
+    mask = torch.zeros(len(positions), size, dtype=torch.bool)
+    for row, (position, feature) in enumerate(zip(positions, features)):
+        batch_positions[row, : len(position)] = torch.tensor(position, dtype=torch.float32)
+        batch_features[row, : len(position)] = torch.from_numpy(feature)
+        mask[row, : len(position)] = True
+    return batch_positions, batch_features, mask
+
+
+@torch.no_grad()
+def keep_probabilities(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> np.ndarray:
+    """`(J,)`: how likely the model thinks each curve joint is to be kept. A cloud with more points
+    than the model was trained on is subsampled to that many."""
+    if len(cloud) > model.config.points:
+        cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
+    inputs = padded([curve.joints - cloud[:, :3].mean(axis=0)], [joint_features(curve, cloud)])
+    return torch.sigmoid(model(*inputs))[0].numpy()
+
+
+def selected(model: JointSelector, curve: Skeleton, cloud: np.ndarray) -> Skeleton:
+    """The curve skeleton kept to the joints the model keeps, its root and its branch points."""
+    return pruned(curve, keep_probabilities(model, curve, cloud) > model.config.threshold)
+
+
+def load_selector(path: str | os.PathLike) -> JointSelector:
+    """The selector of a checkpoint (config inside; optimizer state ignored)."""
+    weights, config = read_checkpoint(path, "selector")
+    model = JointSelector(SelectorConfig(**config))
+    model.load_state_dict(weights)
+    return model.eval()

@@ -1,0 +1,156 @@
+"""Training the joint selector (select.py) on dataset shards.
+
+Each sample becomes its mesh's curve skeleton, the features of its joints and, for each joint, how
+far the nearest of the sample's own joints is; a joint is a target when that is within the
+config's reach. The curve skeletons take a tenth of a second a mesh and are cached in the run
+folder, as the skeleton transformer's priors are.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.spatial import cKDTree
+
+from rigcli.data.dataset import is_held_out, iter_samples
+from rigcli.errors import SkeletonError
+from rigcli.eval.skeleton import chamfer
+from rigcli.rig import Skeleton, default_names
+from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
+from rigcli.skeleton.geometric import geometric_skeleton
+from rigcli.skeleton.postprocess import pruned
+from rigcli.skeleton.select import JointSelector, SelectorConfig, joint_features, padded
+from rigcli.training import TrainConfig, train
+
+log = logging.getLogger("rigcli")
+
+# Posed copies of a rig (build.py) are scored by their source alone.
+POSED = re.compile(r"_pose\d+$")
+
+
+@dataclass(frozen=True)
+class CurveExample:
+    """A sample's curve skeleton and cloud centroid in the paper's frame, its joints' features and
+    their distances `(J,)` to the nearest of the sample's own joints, and those joints."""
+
+    curve: Skeleton
+    centre: np.ndarray
+    features: np.ndarray
+    distances: np.ndarray
+    truth: np.ndarray
+    uuid: str
+
+
+def curve_joints(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The curve skeleton's joints and parents (a picklable result for the worker processes)."""
+    curve = geometric_skeleton(vertices, faces)
+    return curve.joints, curve.parents
+
+
+def load_curve_examples(data: Path, exclude: tuple[str, ...], points: int, cache: Path) -> list[CurveExample]:
+    """The samples under `data` as `CurveExample`s, their curve skeletons read from `cache` (by
+    sample id) or computed on two processes and added there."""
+    curves = torch.load(cache, weights_only=False) if cache.exists() else {}
+    rng = np.random.default_rng(0)
+    kept, missing = [], {}  # only what is needed: a 6k-sample build's weights alone are several GB
+    for sample in iter_samples(data):
+        if sample.points is None or sample.uuid.startswith(exclude):
+            continue
+        cloud = sample.points[rng.choice(len(sample.points), min(points, len(sample.points)), replace=False)]
+        kept.append((sample.uuid, to_paper_frame(cloud), to_paper_frame(sample.rig.skeleton.joints)))
+        if sample.uuid not in curves:
+            missing[sample.uuid] = (sample.rig.mesh.vertices, sample.rig.mesh.faces)
+    if missing:
+        log.info("computing curve skeletons for %d samples", len(missing))
+        with ProcessPoolExecutor(2) as pool:
+            curves.update(zip(missing, pool.map(curve_joints, *zip(*missing.values()), chunksize=8)))
+        torch.save(curves, cache)
+    examples = []
+    for uuid, cloud, truth in kept:
+        joints, parents = curves[uuid]
+        curve = Skeleton(to_paper_frame(joints), parents, default_names(len(joints)))
+        examples.append(CurveExample(curve, cloud[:, :3].mean(axis=0), joint_features(curve, cloud),
+                                     cKDTree(truth).query(curve.joints)[0], truth, uuid))
+    return examples
+
+
+def make_batch(examples: list[CurveExample], reach: float):
+    """A function drawing `(positions, features, mask, targets)` batches, each curve turned about the
+    vertical at random (the features do not change with the turn)."""
+
+    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
+        rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
+        chosen = [examples[i] for i in rng.integers(0, len(examples), size=size)]
+        positions = [(e.curve.joints - e.centre) @ turn_about_vertical(rng.uniform(-180, 180)).T for e in chosen]
+        inputs = padded(positions, [e.features for e in chosen])
+        targets = torch.zeros(inputs[2].shape)
+        for row, example in enumerate(chosen):
+            targets[row, : len(example.distances)] = torch.from_numpy(example.distances < reach).float()
+        return (*inputs, targets)
+
+    return batch
+
+
+def selection_loss(model: JointSelector, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """Binary cross-entropy of keeping each real (unpadded) joint."""
+    positions, features, mask, targets = inputs
+    return F.binary_cross_entropy_with_logits(model(positions, features, mask)[mask].float(), targets[mask])
+
+
+def validation(examples: list[CurveExample], config: SelectorConfig):
+    """A function scoring a selector on held-out rigs (posed copies left out): its loss, and CD-J2J
+    x100 in the sample's unit cube of the selected joints next to the whole curve skeleton's."""
+    examples = [e for e in examples if not POSED.search(e.uuid) and len(e.curve) > 1]
+    batch = make_batch(examples, config.reach)
+
+    def validate(model: JointSelector) -> dict[str, float]:
+        scores = {"loss": float(np.mean([selection_loss(model, batch(torch.Generator().manual_seed(i), 16)).item()
+                                         for i in range(8)]))} if examples else {}
+        selected, whole, counts = [], [], []
+        with torch.no_grad():
+            for example in examples:
+                inputs = padded([example.curve.joints - example.centre], [example.features])
+                keep = torch.sigmoid(model(*inputs))[0].numpy() > config.threshold
+                try:
+                    kept = pruned(example.curve, keep)
+                except SkeletonError:
+                    continue
+                selected.append(100 * chamfer(kept.joints, example.truth))
+                whole.append(100 * chamfer(example.curve.joints, example.truth))
+                counts.append((len(kept), len(example.curve)))
+        if selected:
+            scores.update(cd_j2j=float(np.mean(selected)), curve_cd_j2j=float(np.mean(whole)),
+                          joints=float(np.mean(counts, axis=0)[0]), curve_joints=float(np.mean(counts, axis=0)[1]))
+        return scores
+
+    return validate
+
+
+def train_selector(data: Path, out: Path, model_config: SelectorConfig, config: TrainConfig, device: str = "cpu",
+                   validation_percent: int = 20, exclude: tuple[str, ...] = (), init: Path | None = None) -> Path:
+    """Train on every shard under `data` but samples whose id starts with an `exclude` prefix and the
+    `validation_percent` held out (by source model); returns the last checkpoint."""
+    out.mkdir(parents=True, exist_ok=True)
+    examples = load_curve_examples(data, exclude, model_config.points, out / "curves.pt")
+    training = [e for e in examples if not is_held_out(e.uuid, validation_percent)]
+    if not training:
+        raise SkeletonError(f"no usable training samples under {data}")
+    torch.manual_seed(config.seed)
+    return train(
+        JointSelector(model_config),
+        {"kind": "selector", **model_config.to_dict()},
+        make_batch(training, model_config.reach),
+        validation([e for e in examples if is_held_out(e.uuid, validation_percent)], model_config),
+        config,
+        out,
+        device,
+        objective=selection_loss,
+        init=init,
+    )

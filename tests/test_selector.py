@@ -1,0 +1,90 @@
+"""The joint selector: its features, pruning a curve skeleton, training, and the shipped weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import TRAIN, requires_shared
+from rigcli.data.dataset import is_held_out
+from rigcli.eval.skeleton import skeleton_metrics
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.rig import Skeleton
+from rigcli.skeleton.frames import from_paper_frame
+from rigcli.skeleton.generate import choose, load_model, model_inputs, weights_path
+from rigcli.skeleton.postprocess import pruned
+from rigcli.skeleton.select import WEIGHTS, JointSelector, SelectorConfig, joint_features, load_selector, selected
+from rigcli.skeleton.tokens import encode
+from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
+
+
+def arm_curve() -> Skeleton:
+    """A root, a spine joint that branches, a head, and an arm of three joints along a line."""
+    joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]])
+    return Skeleton(joints, np.array([-1, 0, 1, 1, 3, 4]), ("root", "spine", "head", "a1", "a2", "a3"))
+
+
+def test_pruning_keeps_the_marked_joints_the_root_and_branch_points_and_reattaches_children() -> None:
+    kept = pruned(arm_curve(), np.array([0, 0, 1, 0, 0, 1], bool))
+    assert kept.names == ("root", "spine", "head", "a3")  # the spine branches, so it stays
+    assert list(kept.parents) == [-1, 0, 1, 1]  # the hand hangs from the spine
+
+
+def test_features_say_degree_thickness_and_distances_along_the_curve() -> None:
+    curve = arm_curve()
+    cloud = np.concatenate([curve.joints + [0, 0.05, 0]] * 32)  # the surface 0.05 above each joint
+    features = joint_features(curve, cloud)
+    assert features.shape == (6, 14)
+    assert list(features[:, :4].argmax(axis=1)) == [1, 3, 1, 2, 2, 1]  # degree one-hot: none, 1, 2, 3+
+    assert np.allclose(features[:, 4:7], 0.05)  # the nearest surface points are 0.05 away
+    assert np.allclose(features[4, 10:12], [0.1, 0.2])  # a2: 0.1 to the hand's tip, 0.2 to the spine
+    assert np.isclose(features[4, 9], -1.0)  # a straight line: its two bones point opposite ways
+
+
+def test_a_tiny_selector_learns_which_joints_to_keep() -> None:
+    curve = arm_curve()
+    cloud = np.concatenate([curve.joints + [0, 0.05, 0]] * 32)
+    truth = curve.joints[[0, 1, 2, 5]]  # an artist skips the arm's middle joints
+    example = CurveExample(curve, cloud.mean(axis=0), joint_features(curve, cloud),
+                           np.linalg.norm(curve.joints[:, None] - truth[None], axis=2).min(axis=1), truth, "arm")
+    config = SelectorConfig(width=32, heads=2, layers=1, threshold=0.5)
+    torch.manual_seed(0)
+    model = JointSelector(config)
+    optimizer = torch.optim.AdamW(model.parameters(), 3e-3)
+    batch = make_batch([example], config.reach)
+    for step in range(150):
+        loss = selection_loss(model, batch(torch.Generator().manual_seed(step), 4))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert loss.item() < 0.05
+    assert selected(model.eval(), curve, cloud).names == ("root", "spine", "head", "a3")
+
+
+def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
+    curve = arm_curve()
+    candidates = pruned(curve, np.array([0, 0, 1, 0, 0, 1], bool))
+    draws = [list(encode(curve, "spatial"))] * 4  # every draw has every joint of the curve skeleton
+    chosen = choose(draws, "spatial", np.zeros((8, 6)), curve, candidates)
+    assert chosen.names == ("root", "spine", "head", "a3")
+    assert np.array_equal(chosen.joints, candidates.joints)
+
+
+@requires_shared
+@pytest.mark.skipif(not WEIGHTS.is_file(), reason="no joint selector is installed")
+def test_the_shipped_selector_keeps_fewer_joints_and_lands_nearer_an_artists() -> None:
+    # quaternius_Pug is held out of the selector's training (and the transformer's). The curve
+    # skeleton scores CD-J2J 5.85 there with 41 joints; a selector that drops the wrong joints,
+    # or reads another frame than the curve's, lands above it.
+    assert is_held_out("quaternius_Pug", 3)
+    mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
+    truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
+    cloud, curve, cube = model_inputs(mesh, load_model(weights_path("spatial"))[0])
+    kept = selected(load_selector(WEIGHTS), curve, cloud)
+    in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
+    score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
+    assert len(kept) < len(curve)
+    assert score(kept) < score(curve)
