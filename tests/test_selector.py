@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from click.testing import CliRunner
 
-from conftest import TRAIN, requires_shared
-from rigcli.data.dataset import is_held_out
+from conftest import RIGGED, requires_shared
+from rigcli.cli.train import command as train_command
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -16,7 +17,7 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import choose, load_model, model_inputs, weights_path
 from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import WEIGHTS, JointSelector, SelectorConfig, joint_features, load_selector, selected
+from rigcli.skeleton.select import WEIGHTS, JointSelector, SelectorConfig, joint_features, kept, load_selector, selected
 from rigcli.skeleton.tokens import encode
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
 
@@ -64,6 +65,30 @@ def test_a_tiny_selector_learns_which_joints_to_keep() -> None:
     assert selected(model.eval(), curve, cloud).names == ("root", "spine", "head", "a3")
 
 
+def test_at_least_the_two_likeliest_joints_are_kept() -> None:
+    assert list(kept(np.array([0.3, 0.9, 0.02, 0.5]), 0.4)) == [False, True, False, True]
+    assert list(kept(np.array([0.01, 0.04, 0.02, 0.03]), 0.05)) == [False, True, False, True]
+
+
+def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_path) -> None:
+    config = SelectorConfig(width=32, heads=2, layers=1)
+    model = JointSelector(config)
+    run = tmp_path / "last.pt"
+    torch.save({"model": model.state_dict(), "optimizer": {}, "model_config": {"kind": "selector", **config.to_dict()},
+                "step": 7}, run)
+    result = CliRunner().invoke(train_command, ["export", str(run), str(tmp_path / "selector.pt"), "--threshold", "0.05"])
+    assert result.exit_code == 0, result.output
+    shipped = load_selector(tmp_path / "selector.pt")
+    assert shipped.config.threshold == 0.05
+    assert all(torch.equal(a, b) for a, b in zip(shipped.state_dict().values(), model.state_dict().values()))
+    assert "optimizer" not in torch.load(tmp_path / "selector.pt", weights_only=True)
+
+    torch.save({"model": {}, "model_config": {"kind": "skinning"}, "step": 1}, run)
+    result = CliRunner().invoke(train_command, ["export", str(run), str(tmp_path / "skinning.pt"), "--threshold", "0.05"])
+    assert result.exit_code == 2 and "is a skinning checkpoint" in result.output
+    assert not (tmp_path / "skinning.pt").exists()
+
+
 def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
     curve = arm_curve()
     candidates = pruned(curve, np.array([0, 0, 1, 0, 0, 1], bool))
@@ -75,16 +100,15 @@ def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
 
 @requires_shared
 @pytest.mark.skipif(not WEIGHTS.is_file(), reason="no joint selector is installed")
-def test_the_shipped_selector_keeps_fewer_joints_and_lands_nearer_an_artists() -> None:
-    # quaternius_Pug is held out of the selector's training (and the transformer's). The curve
-    # skeleton scores CD-J2J 5.85 there with 41 joints; a selector that drops the wrong joints,
-    # or reads another frame than the curve's, lands above it.
-    assert is_held_out("quaternius_Pug", 3)
-    mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
-    truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
+def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:
+    # The pineapple's crown makes the curve skeleton branch again and again: 74 joints where the
+    # artist placed 30, CD-J2J 6.4. The selector keeps about 41 of them and scores 3.4; one that
+    # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
+    mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
+    truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
     cloud, curve, cube = model_inputs(mesh, load_model(weights_path("spatial"))[0])
     kept = selected(load_selector(WEIGHTS), curve, cloud)
     in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
     score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
-    assert len(kept) < len(curve)
-    assert score(kept) < score(curve)
+    assert len(kept) < 0.7 * len(curve)
+    assert score(kept) < 0.7 * score(curve)

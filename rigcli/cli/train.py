@@ -154,11 +154,18 @@ def selector(data: Path, out: Path, device: str, width: int, layers: int, valida
 @command.command()
 @click.argument("checkpoint", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.argument("output", type=click.Path(path_type=Path))
-def export(checkpoint: Path, output: Path) -> None:
+@click.option("--threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
+              help="A selector's keep threshold, chosen on held-out rigs after training.")
+def export(checkpoint: Path, output: Path, threshold: float | None) -> None:
     """Write CHECKPOINT's model weights and config (no optimizer state) to OUTPUT for weights/."""
     state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    model_config = dict(state["model_config"])
+    if threshold is not None:
+        if model_config["kind"] != "selector":
+            raise click.UsageError(f"--threshold is for a selector, and {checkpoint} is a {model_config['kind']} checkpoint")
+        model_config["threshold"] = threshold
     with atomic_output(output) as temporary:
-        torch.save({"model": state["model"], "model_config": state["model_config"], "step": state["step"]}, temporary)
+        torch.save({"model": state["model"], "model_config": model_config, "step": state["step"]}, temporary)
 
 
 def main() -> None:

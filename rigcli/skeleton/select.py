@@ -42,7 +42,8 @@ class SelectorConfig:
     points: int = 4096
     # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins).
     reach: float = 0.0625
-    # Joints whose probability is above this are kept (chosen on held-out artist rigs).
+    # Joints whose probability is above this are kept; `rig-train export --threshold` sets the
+    # one chosen on held-out artist rigs once a model is trained.
     threshold: float = 0.2
 
     def to_dict(self) -> dict:
@@ -123,9 +124,18 @@ def keep_probabilities(model: JointSelector, curve: Skeleton, cloud: np.ndarray,
     return torch.sigmoid(model(*inputs))[0].numpy()
 
 
+def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:
+    """`(J,)` True for the joints whose keep probability is above `threshold`, and at least the two
+    likeliest: a blob's one kept joint would leave no bone to skin it with."""
+    keep = probabilities > threshold
+    if keep.sum() < 2:
+        keep[np.argsort(probabilities)[-2:]] = True
+    return keep
+
+
 def selected(model: JointSelector, curve: Skeleton, cloud: np.ndarray) -> Skeleton:
     """The curve skeleton kept to the joints the model keeps, its root and its branch points."""
-    return pruned(curve, keep_probabilities(model, curve, cloud) > model.config.threshold)
+    return pruned(curve, kept(keep_probabilities(model, curve, cloud), model.config.threshold))
 
 
 def load_selector(path: str | os.PathLike) -> JointSelector:

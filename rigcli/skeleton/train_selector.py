@@ -26,7 +26,7 @@ from rigcli.rig import Skeleton, default_names
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import JointSelector, SelectorConfig, joint_features, padded
+from rigcli.skeleton.select import JointSelector, SelectorConfig, joint_features, kept, padded
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -117,14 +117,14 @@ def validation(examples: list[CurveExample], config: SelectorConfig):
         with torch.no_grad():
             for example in examples:
                 inputs = padded([example.curve.joints - example.centre], [example.features])
-                keep = torch.sigmoid(model(*inputs))[0].numpy() > config.threshold
+                keep = kept(torch.sigmoid(model(*inputs))[0].numpy(), config.threshold)
                 try:
-                    kept = pruned(example.curve, keep)
+                    pruned_curve = pruned(example.curve, keep)
                 except SkeletonError:
                     continue
-                selected.append(100 * chamfer(kept.joints, example.truth))
+                selected.append(100 * chamfer(pruned_curve.joints, example.truth))
                 whole.append(100 * chamfer(example.curve.joints, example.truth))
-                counts.append((len(kept), len(example.curve)))
+                counts.append((len(pruned_curve), len(example.curve)))
         if selected:
             scores.update(cd_j2j=float(np.mean(selected)), curve_cd_j2j=float(np.mean(whole)),
                           joints=float(np.mean(counts, axis=0)[0]), curve_joints=float(np.mean(counts, axis=0)[1]))
