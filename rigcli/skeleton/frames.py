@@ -5,6 +5,7 @@ the model; everything outside it is Y-up. These two maps are the only place the 
 """
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 # (x, y, z) Y-up -> (x, -z, y) Z-up: a proper rotation, so normals map the same way.
 Y_UP_TO_PAPER = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -24,5 +25,4 @@ def from_paper_frame(points: np.ndarray) -> np.ndarray:
 
 def turn_about_vertical(degrees: float) -> np.ndarray:
     """The `(3,3)` rotation by `degrees` about the paper frame's vertical (z)."""
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Rotation.from_euler("z", degrees, degrees=True).as_matrix()

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import scipy.spatial
 import torch
+from scipy.spatial.transform import Rotation
 
 from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.errors import InputError
@@ -84,9 +85,7 @@ def load_examples(data: Path, max_joints: int, exclude: tuple[str, ...], max_sam
 
 def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Turn about the vertical (y), then shrink and shift inside the unit cube."""
-    angle = rng.uniform(0, 2 * np.pi)
-    c, s = np.cos(angle), np.sin(angle)
-    turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    turn = Rotation.from_euler("y", rng.uniform(0, 2 * np.pi)).as_matrix()
     scale = rng.uniform(0.8, 1.0)
     shift = rng.uniform(-0.5, 0.5, size=3) * (1 - scale) * 0.5
     xyz = points[:, :3] @ turn.T * scale + shift
