@@ -29,7 +29,7 @@ from rigcli.skeleton.frames import from_paper_frame
 from rigcli.pipeline import SAMPLES
 from rigcli.skeleton.generate import choose, draw, load_model, model_inputs, prior_input, weights_path
 from rigcli.skeleton.select import WEIGHTS as SELECTOR
-from rigcli.skeleton.select import load_selector, selected
+from rigcli.skeleton.select import installed_selector, selected
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -45,7 +45,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     model, ordering = load_model(args.model)
-    selector = load_selector(args.selector) if args.selector.is_file() else None
+    selector = installed_selector(args.selector)
     torch.set_grad_enabled(False)
 
     rows = {}

@@ -24,8 +24,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.rig import Mesh
 from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import WEIGHTS as SELECTOR
-from rigcli.skeleton.select import load_selector
+from rigcli.skeleton.select import installed_selector
 
 
 def main() -> None:
@@ -39,7 +38,7 @@ def main() -> None:
 
     baseline, skeleton = best_time(geometric_skeleton, vertices, faces)
     rows = [("geometric baseline", "-", [baseline], len(skeleton))]
-    selector = load_selector(SELECTOR) if SELECTOR.is_file() else None
+    selector = installed_selector()
     for ordering in ("spatial", "hier"):
         model, _ = load_model(weights_path(ordering))
         for samples in (8, 1):

@@ -84,11 +84,10 @@ class Rigger:
 
     @cached_property
     def joint_selector(self) -> JointSelector | None:
-        """The shipped joint selector, or None where weights/selector.pt is missing: the transformer's
-        draws then agree on the whole curve skeleton."""
-        from rigcli.skeleton.select import WEIGHTS, load_selector
+        """The shipped joint selector, or None where weights/selector.pt is missing."""
+        from rigcli.skeleton.select import installed_selector
 
-        return load_selector(WEIGHTS) if WEIGHTS.is_file() else None
+        return installed_selector()
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:

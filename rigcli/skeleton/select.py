@@ -144,3 +144,9 @@ def load_selector(path: str | os.PathLike) -> JointSelector:
     model = JointSelector(SelectorConfig(**config))
     model.load_state_dict(weights)
     return model.eval()
+
+
+def installed_selector(path: Path = WEIGHTS) -> JointSelector | None:
+    """The selector at `path`, or None where there is no such file: the transformer's draws then
+    vote on the whole curve skeleton."""
+    return load_selector(path) if path.is_file() else None

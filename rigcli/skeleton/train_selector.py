@@ -59,12 +59,12 @@ def load_curve_examples(data: Path, exclude: tuple[str, ...], points: int, cache
     sample id) or computed on two processes and added there."""
     curves = torch.load(cache, weights_only=False) if cache.exists() else {}
     rng = np.random.default_rng(0)
-    kept, missing = [], {}  # only what is needed: a 6k-sample build's weights alone are several GB
+    loaded, missing = [], {}  # only what is needed: a 6k-sample build's weights alone are several GB
     for sample in iter_samples(data):
         if sample.points is None or sample.uuid.startswith(exclude):
             continue
         cloud = sample.points[rng.choice(len(sample.points), min(points, len(sample.points)), replace=False)]
-        kept.append((sample.uuid, to_paper_frame(cloud), to_paper_frame(sample.rig.skeleton.joints)))
+        loaded.append((sample.uuid, to_paper_frame(cloud), to_paper_frame(sample.rig.skeleton.joints)))
         if sample.uuid not in curves:
             missing[sample.uuid] = (sample.rig.mesh.vertices, sample.rig.mesh.faces)
     if missing:
@@ -73,7 +73,7 @@ def load_curve_examples(data: Path, exclude: tuple[str, ...], points: int, cache
             curves.update(zip(missing, pool.map(curve_joints, *zip(*missing.values()), chunksize=8)))
         torch.save(curves, cache)
     examples = []
-    for uuid, cloud, truth in kept:
+    for uuid, cloud, truth in loaded:
         joints, parents = curves[uuid]
         curve = Skeleton(to_paper_frame(joints), parents, default_names(len(joints)))
         examples.append(CurveExample(curve, cloud[:, :3].mean(axis=0), joint_features(curve, cloud),
