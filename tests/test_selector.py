@@ -17,7 +17,8 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import choose, load_model, model_inputs, weights_path
 from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import WEIGHTS, JointSelector, SelectorConfig, joint_features, kept, load_selector, selected
+from rigcli.skeleton.select import (WEIGHTS, JointSelector, SelectorConfig, joint_features, joint_patches, kept,
+                                   load_selector, selected)
 from rigcli.skeleton.tokens import encode
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
 
@@ -45,24 +46,36 @@ def test_features_say_degree_thickness_and_distances_along_the_curve() -> None:
     assert np.isclose(features[4, 9], -1.0)  # a straight line: its two bones point opposite ways
 
 
-def test_a_tiny_selector_learns_which_joints_to_keep() -> None:
+def test_patches_hold_the_way_to_each_nearest_surface_point_and_its_normal() -> None:
+    joints = np.array([[0.0, 0, 0], [0.3, 0, 0]])
+    cloud = np.concatenate([np.column_stack([joints + [0, 0.05, 0], np.tile([0, 1, 0], (2, 1))])] * 40)
+    patches = joint_patches(joints, cloud).reshape(2, -1, 6)
+    assert patches.shape == (2, 32, 6)  # 40 points above each joint, the nearest 32 read
+    assert np.allclose(patches, [0, 0.05, 0, 0, 1, 0])
+
+
+def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() -> None:
     curve = arm_curve()
-    cloud = np.concatenate([curve.joints + [0, 0.05, 0]] * 32)
-    truth = curve.joints[[0, 1, 2, 5]]  # an artist skips the arm's middle joints
-    example = CurveExample(curve, cloud.mean(axis=0), joint_features(curve, cloud),
-                           np.linalg.norm(curve.joints[:, None] - truth[None], axis=2).min(axis=1), truth, "arm")
+    cloud = np.concatenate([np.column_stack([curve.joints + [0, 0.05, 0], np.tile([0, 1, 0], (6, 1))])] * 32)
+    # An artist skips the arm's middle joints and puts the hand's a little short of the curve's tip.
+    truth = np.concatenate([curve.joints[[0, 1, 2]], [[0.27, 0, 0]]])
+    nearest = np.linalg.norm(curve.joints[:, None] - truth[None], axis=2).argmin(axis=1)
+    example = CurveExample(curve, cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud),
+                           joint_features(curve, cloud), truth[nearest] - curve.joints, truth, "arm")
     config = SelectorConfig(width=32, heads=2, layers=1, threshold=0.5)
     torch.manual_seed(0)
     model = JointSelector(config)
     optimizer = torch.optim.AdamW(model.parameters(), 3e-3)
-    batch = make_batch([example], config.reach)
-    for step in range(150):
+    batch = make_batch([example])
+    for step in range(300):
         loss = selection_loss(model, batch(torch.Generator().manual_seed(step), 4))
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
     assert loss.item() < 0.05
-    assert selected(model.eval(), curve, cloud).names == ("root", "spine", "head", "a3")
+    chosen = selected(model.eval(), curve, cloud)
+    assert chosen.names == ("root", "spine", "head", "a3")
+    assert np.abs(chosen.joints - truth).max() < 0.01
 
 
 def test_at_least_the_two_likeliest_joints_are_kept() -> None:
@@ -102,7 +115,7 @@ def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
 @pytest.mark.skipif(not WEIGHTS.is_file(), reason="no joint selector is installed")
 def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:
     # The pineapple's crown makes the curve skeleton branch again and again: 74 joints where the
-    # artist placed 30, CD-J2J 6.4. The selector keeps about 41 of them and scores 3.4; one that
+    # artist placed 30, CD-J2J 6.4. The selector keeps and moves 38 of them and scores 4.2; one that
     # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")

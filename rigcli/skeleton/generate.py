@@ -65,9 +65,9 @@ def generate_skeleton(
     samples that many sequences side by side and keeps the curve skeleton's joints the draws agree
     on (`choose`). Greedy decoding of a model trained on two cores piles joints into one limb;
     sampling spreads them, and the curve skeleton, which knows where the limbs are, holds what
-    they agree on together. With a `selector` (select.py), only the curve joints it keeps are
-    candidates for that agreement. Later attempts sample with the next seeds. Raises `RigcliError`
-    when every attempt fails.
+    they agree on together. With a `selector` (select.py), only the curve joints it keeps, moved
+    where it says, are candidates for that agreement. Later attempts sample with the next seeds.
+    Raises `RigcliError` when every attempt fails.
     """
     cloud, curve, cube = model_inputs(mesh, model, seed)
     candidates = curve if selector is None else selected(selector, curve, cloud)
@@ -107,7 +107,7 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
            candidates: Skeleton | None = None) -> Skeleton | None:
     """One skeleton from the sequences drawn for a mesh, their joints settled onto its curve
     skeleton: with several, the `candidates` joints (the curve skeleton's, or those a selector
-    kept of them) they agree on (`agreed`); with one, or on a blob's curve skeleton (shorter than
+    kept and moved) they agree on (`agreed`); with one, or on a blob's curve skeleton (shorter than
     the agreement's reach), or where too little is agreed on, the draw whose joints are nearest
     (Chamfer) the candidates. None when no sequence makes a skeleton."""
     candidates = curve if candidates is None else candidates

@@ -5,7 +5,9 @@ runs long: about 40 joints where artists place 21. Keeping only its joints that 
 artist's joint would score CD-J2J 4.5 rather than 5.5 on data/rigged (weights/README.md), and the
 skeleton transformer, trained on two cores, does not learn that choice. This model learns it
 directly: a few self-attention layers over the curve skeleton's joints, each described by where it
-is and by what the shape and the curve look like around it, say which joints to keep.
+is and by what the shape and the curve look like around it, say which joints to keep and how far
+to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
+a tip's very end or a junction's centre; artists put them an elbow's width off those).
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "selector.pt"
 # Neighbours of a joint among the surface points whose distances say how thick the body is there.
 NEIGHBOURS = (1, 8, 32)
 FEATURES = 4 + len(NEIGHBOURS) + 7
+# The nearest surface points, with their normals, that the model reads around each joint: the
+# shape there, which says where inside it an artist would put the joint.
+PATCH = 32
 
 
 @dataclass
@@ -40,7 +45,8 @@ class SelectorConfig:
     frequencies: int = 8
     # The surface points the features are measured on: their spacing sets the neighbours' distances.
     points: int = 4096
-    # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins).
+    # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins),
+    # and is moved at most this far along each axis.
     reach: float = 0.0625
     # Joints whose probability is above this are kept; `rig-train export --threshold` sets the
     # one chosen on held-out artist rigs once a model is trained.
@@ -51,23 +57,33 @@ class SelectorConfig:
 
 
 class JointSelector(nn.Module):
-    """Logits `(B,J)` that each joint of a curve skeleton is one an artist keeps."""
+    """Logits `(B,J)` that each joint of a curve skeleton is one an artist keeps, and the moves
+    `(B,J,3)` that take it to where the artist's joint is."""
 
     def __init__(self, config: SelectorConfig) -> None:
         super().__init__()
         self.config = config
         self.register_buffer("frequencies", fourier_frequencies(config.frequencies), persistent=False)
         self.embed = nn.Linear(3 + 6 * config.frequencies + FEATURES, config.width)
+        # PointNet-style: each patch point embedded alone, the patch summed up by the maximum.
+        self.patch = nn.Sequential(nn.Linear(6, config.width // 2), nn.GELU(),
+                                   nn.Linear(config.width // 2, config.width))
         self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.layers))
-        self.head = nn.Sequential(nn.LayerNorm(config.width), nn.Linear(config.width, 1))
+        self.head = nn.Sequential(nn.LayerNorm(config.width), nn.Linear(config.width, 4))
 
-    def forward(self, positions: torch.Tensor, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """`positions` `(B,J,3)` about the cloud's centroid, `features` `(B,J,FEATURES)`, `mask` `(B,J)`
-        False for padding."""
+    def forward(self, positions: torch.Tensor, patches: torch.Tensor, features: torch.Tensor,
+                mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`positions` `(B,J,3)` about the cloud's centroid, `patches` `(B,J,6*PATCH)` around each
+        joint (`joint_patches`), `features` `(B,J,FEATURES)`, `mask` `(B,J)` False for padding."""
+        reach = self.config.reach
+        patches = patches.unflatten(-1, (-1, 6))
+        patches = torch.cat([patches[..., :3] / reach, patches[..., 3:]], dim=-1)
         x = self.embed(torch.cat([positions, fourier_features(positions, self.frequencies), features], dim=-1))
+        x = x + self.patch(patches).amax(dim=2)
         for block in self.blocks:
             x = block(x, mask=mask)
-        return self.head(x)[..., 0]
+        out = self.head(x)
+        return out[..., 0], reach * torch.tanh(out[..., 1:])
 
 
 def joint_features(curve: Skeleton, cloud: np.ndarray) -> np.ndarray:
@@ -101,27 +117,35 @@ def joint_features(curve: Skeleton, cloud: np.ndarray) -> np.ndarray:
     ]).astype(np.float32)
 
 
-def padded(positions: list[np.ndarray], features: list[np.ndarray]) -> tuple[torch.Tensor, ...]:
-    """`(positions (B,J,3), features (B,J,FEATURES), mask (B,J))` from each curve's joint positions
-    about its cloud's centroid and `joint_features`, padded to the longest."""
-    size = max(len(p) for p in positions)
-    batch_positions, batch_features = torch.zeros(len(positions), size, 3), torch.zeros(len(positions), size, FEATURES)
-    mask = torch.zeros(len(positions), size, dtype=torch.bool)
-    for row, (position, feature) in enumerate(zip(positions, features)):
-        batch_positions[row, : len(position)] = torch.tensor(position, dtype=torch.float32)
-        batch_features[row, : len(position)] = torch.from_numpy(feature)
-        mask[row, : len(position)] = True
-    return batch_positions, batch_features, mask
+def joint_patches(joints: np.ndarray, cloud: np.ndarray) -> np.ndarray:
+    """`(J,6*PATCH)`: each joint's `PATCH` nearest points of `cloud` `(N,6)`, each the way from the
+    joint to it and its normal. They turn with the shape, unlike `joint_features`."""
+    nearest = cKDTree(cloud[:, :3]).query(joints, k=PATCH)[1]
+    patches = cloud[nearest].copy()
+    patches[..., :3] -= joints[:, None]
+    return patches.reshape(len(joints), -1).astype(np.float32)
+
+
+def padded(arrays: list[list[np.ndarray]]) -> tuple[torch.Tensor, ...]:
+    """`(*arrays (B,J,C), mask (B,J))`: each list of per-curve arrays `(J,C)` (positions about the
+    cloud's centroid, `joint_patches`, `joint_features`, ...) padded to the longest curve."""
+    sizes = [len(array) for array in arrays[0]]
+    batches = [torch.zeros(len(sizes), max(sizes), rows[0].shape[1]) for rows in arrays]
+    mask = torch.zeros(len(sizes), max(sizes), dtype=torch.bool)
+    for row, size in enumerate(sizes):
+        for batch, rows in zip(batches, arrays):
+            batch[row, :size] = torch.as_tensor(rows[row], dtype=torch.float32)
+        mask[row, :size] = True
+    return *batches, mask
 
 
 @torch.no_grad()
-def keep_probabilities(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> np.ndarray:
-    """`(J,)`: how likely the model thinks each curve joint is to be kept. A cloud with more points
-    than the model was trained on is subsampled to that many."""
-    if len(cloud) > model.config.points:
-        cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
-    inputs = padded([curve.joints - cloud[:, :3].mean(axis=0)], [joint_features(curve, cloud)])
-    return torch.sigmoid(model(*inputs))[0].numpy()
+def predict(model: JointSelector, positions: np.ndarray, patches: np.ndarray,
+            features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`(J,)` how likely the model thinks each joint of one curve is to be kept, and `(J,3)` how it
+    would move each, from the joints' positions about the cloud's centroid, patches and features."""
+    logits, moves = model(*padded([[positions], [patches], [features]]))
+    return torch.sigmoid(logits)[0].numpy(), moves[0].double().numpy()
 
 
 def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:
@@ -133,9 +157,20 @@ def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:
     return keep
 
 
-def selected(model: JointSelector, curve: Skeleton, cloud: np.ndarray) -> Skeleton:
-    """The curve skeleton kept to the joints the model keeps, its root and its branch points."""
-    return pruned(curve, kept(keep_probabilities(model, curve, cloud), model.config.threshold))
+def moved_and_kept(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, threshold: float) -> Skeleton:
+    """The curve skeleton, each joint moved, kept to the joints `kept` keeps, its root and its branch
+    points."""
+    return pruned(Skeleton(curve.joints + moves, curve.parents, curve.names), kept(probabilities, threshold))
+
+
+def selected(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
+    """The curve skeleton as the model keeps and moves it. A cloud `(N,6)` with more points than the
+    model was trained on is subsampled to that many."""
+    if len(cloud) > model.config.points:
+        cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
+    positions = curve.joints - cloud[:, :3].mean(axis=0)
+    probabilities, moves = predict(model, positions, joint_patches(curve.joints, cloud), joint_features(curve, cloud))
+    return moved_and_kept(curve, probabilities, moves, model.config.threshold)
 
 
 def load_selector(path: str | os.PathLike) -> JointSelector:

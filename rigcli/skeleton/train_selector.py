@@ -1,9 +1,9 @@
 """Training the joint selector (select.py) on dataset shards.
 
-Each sample becomes its mesh's curve skeleton, the features of its joints and, for each joint, how
-far the nearest of the sample's own joints is; a joint is a target when that is within the
-config's reach. The curve skeletons take a tenth of a second a mesh and are cached in the run
-folder, as the skeleton transformer's priors are.
+Each sample becomes its mesh's curve skeleton, the features of its joints and, for each joint, the
+way to the nearest of the sample's own joints; a joint is a target when that is within the config's
+reach, and then that way is the move it should make. The curve skeletons take a tenth of a second
+a mesh and are cached in the run folder, as the skeleton transformer's priors are.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from rigcli.eval.skeleton import chamfer
 from rigcli.rig import Skeleton, default_names
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import JointSelector, SelectorConfig, joint_features, kept, padded
+from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, moved_and_kept,
+                                   padded, predict)
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -37,13 +37,15 @@ POSED = re.compile(r"_pose\d+$")
 
 @dataclass(frozen=True)
 class CurveExample:
-    """A sample's curve skeleton and cloud centroid in the paper's frame, its joints' features and
-    their distances `(J,)` to the nearest of the sample's own joints, and those joints."""
+    """A sample's curve skeleton and cloud centroid in the paper's frame, its joints' patches
+    and features, the ways `(J,3)` from them to the nearest of the sample's own joints, and those
+    joints."""
 
     curve: Skeleton
     centre: np.ndarray
+    patches: np.ndarray
     features: np.ndarray
-    distances: np.ndarray
+    ways: np.ndarray
     truth: np.ndarray
     uuid: str
 
@@ -76,55 +78,60 @@ def load_curve_examples(data: Path, exclude: tuple[str, ...], points: int, cache
     for uuid, cloud, truth in loaded:
         joints, parents = curves[uuid]
         curve = Skeleton(to_paper_frame(joints), parents, default_names(len(joints)))
-        examples.append(CurveExample(curve, cloud[:, :3].mean(axis=0), joint_features(curve, cloud),
-                                     cKDTree(truth).query(curve.joints)[0], truth, uuid))
+        nearest = cKDTree(truth).query(curve.joints)[1]
+        examples.append(CurveExample(curve, cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud),
+                                     joint_features(curve, cloud), truth[nearest] - curve.joints, truth, uuid))
     return examples
 
 
-def make_batch(examples: list[CurveExample], reach: float):
-    """A function drawing `(positions, features, mask, targets)` batches, each curve turned about the
-    vertical at random (the features do not change with the turn)."""
+def make_batch(examples: list[CurveExample]):
+    """A function drawing `(positions, patches, features, ways, mask)` batches, each curve
+    turned about the vertical at random (its positions, patches and ways with it)."""
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
         chosen = [examples[i] for i in rng.integers(0, len(examples), size=size)]
-        positions = [(e.curve.joints - e.centre) @ turn_about_vertical(rng.uniform(-180, 180)).T for e in chosen]
-        inputs = padded(positions, [e.features for e in chosen])
-        targets = torch.zeros(inputs[2].shape)
-        for row, example in enumerate(chosen):
-            targets[row, : len(example.distances)] = torch.from_numpy(example.distances < reach).float()
-        return (*inputs, targets)
+        turns = [turn_about_vertical(angle) for angle in rng.uniform(-180, 180, size)]
+        turned = lambda vectors, turn: (vectors.reshape(len(vectors), -1, 3) @ turn.T).reshape(len(vectors), -1)
+        return padded([[turned(e.curve.joints - e.centre, t) for e, t in zip(chosen, turns)],
+                       [turned(e.patches, t) for e, t in zip(chosen, turns)],
+                       [e.features for e in chosen],
+                       [turned(e.ways, t) for e, t in zip(chosen, turns)]])
 
     return batch
 
 
 def selection_loss(model: JointSelector, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """Binary cross-entropy of keeping each real (unpadded) joint."""
-    positions, features, mask, targets = inputs
-    return F.binary_cross_entropy_with_logits(model(positions, features, mask)[mask].float(), targets[mask])
+    """Binary cross-entropy of keeping each real (unpadded) joint, plus the smooth L1 distance, in
+    reaches, from each target joint's move to its way."""
+    positions, patches, features, ways, mask = inputs
+    logits, moves = model(positions, patches, features, mask)
+    reach = model.config.reach
+    targets = mask & (ways.norm(dim=-1) < reach)
+    keeping = F.binary_cross_entropy_with_logits(logits[mask].float(), targets[mask].float())
+    moving = F.smooth_l1_loss(moves[targets].float() / reach, ways[targets] / reach) if targets.any() else 0.0
+    return keeping + moving
 
 
 def validation(examples: list[CurveExample], config: SelectorConfig):
     """A function scoring a selector on held-out rigs (posed copies left out): its loss, and CD-J2J
     x100 in the sample's unit cube of the selected joints next to the whole curve skeleton's."""
     examples = [e for e in examples if not POSED.search(e.uuid) and len(e.curve) > 1]
-    batch = make_batch(examples, config.reach)
+    batch = make_batch(examples)
 
     def validate(model: JointSelector) -> dict[str, float]:
         scores = {"loss": float(np.mean([selection_loss(model, batch(torch.Generator().manual_seed(i), 16)).item()
                                          for i in range(8)]))} if examples else {}
         selected, whole, counts = [], [], []
-        with torch.no_grad():
-            for example in examples:
-                inputs = padded([example.curve.joints - example.centre], [example.features])
-                keep = kept(torch.sigmoid(model(*inputs))[0].numpy(), config.threshold)
-                try:
-                    pruned_curve = pruned(example.curve, keep)
-                except SkeletonError:
-                    continue
-                selected.append(100 * chamfer(pruned_curve.joints, example.truth))
-                whole.append(100 * chamfer(example.curve.joints, example.truth))
-                counts.append((len(pruned_curve), len(example.curve)))
+        for example in examples:
+            predicted = predict(model, example.curve.joints - example.centre, example.patches, example.features)
+            try:
+                pruned_curve = moved_and_kept(example.curve, *predicted, config.threshold)
+            except SkeletonError:
+                continue
+            selected.append(100 * chamfer(pruned_curve.joints, example.truth))
+            whole.append(100 * chamfer(example.curve.joints, example.truth))
+            counts.append((len(pruned_curve), len(example.curve)))
         if selected:
             scores.update(cd_j2j=float(np.mean(selected)), curve_cd_j2j=float(np.mean(whole)),
                           joints=float(np.mean(counts, axis=0)[0]), curve_joints=float(np.mean(counts, axis=0)[1]))
@@ -146,7 +153,7 @@ def train_selector(data: Path, out: Path, model_config: SelectorConfig, config: 
     return train(
         JointSelector(model_config),
         {"kind": "selector", **model_config.to_dict()},
-        make_batch(training, model_config.reach),
+        make_batch(training),
         validation([e for e in examples if is_held_out(e.uuid, validation_percent)], model_config),
         config,
         out,
