@@ -140,7 +140,7 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
               help="Source models held out (with their posed copies) to validate on.")
 def selector(data: Path, out: Path, device: str, width: int, layers: int, validation_percent: int,
              exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
-    """Train the joint selector, which keeps the curve skeleton's joints artists keep; resumes like `skeleton`."""
+    """Train the joint selector (which curve joints artists keep, and where); resumes like `skeleton`."""
     from rigcli.skeleton.train_selector import train_selector
 
     if init is not None:
