@@ -22,7 +22,7 @@ from rigcli.export.formats import write_rig
 from rigcli.io.atomic import atomic_output, leftover_temporaries
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.pipeline import SAMPLES, ModelMissing, Rigger
+from rigcli.pipeline import DRAWS, ModelMissing, Rigger
 
 OK, SKIPPED, FAILED, TIMEOUT = "ok", "skipped", "failed", "timeout"
 STATUSES = (OK, SKIPPED, FAILED, TIMEOUT)
@@ -162,7 +162,7 @@ class WorkerSettings:
     seed: int = 0
     skinning: str = "prior"
     generator: str = "transformer"
-    samples: int = SAMPLES
+    draws: int = DRAWS
     generate: bool = True  # skeletons are generated; False when every task gives its own
 
 
@@ -186,7 +186,7 @@ class Worker:
 
     def __init__(self, settings: WorkerSettings) -> None:
         self.settings = settings
-        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning, settings.generator, settings.samples)
+        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning, settings.generator, settings.draws)
         self.warnings = Warnings()
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)

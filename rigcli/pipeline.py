@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rigcli.errors import RigcliError
+from rigcli.models import skeleton_path, skinning_path
 from rigcli.rig import Mesh, Rig, Skeleton
+from rigcli.skeleton.names import mixamo_names
 from rigcli.skinning.geodesic import geodesic_prior
 
 if TYPE_CHECKING:
@@ -17,11 +21,14 @@ if TYPE_CHECKING:
     from rigcli.skeleton.select import JointSelector
     from rigcli.skinning.model import SkinningDenoiser
 
+log = logging.getLogger("rigcli")
+
 SKINNINGS = ("diffusion", "prior")
 GENERATORS = ("transformer", "geometric")
-# Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: on
-# data/rigged 8 draws score CD-J2J 5.6 where one greedy sequence scores 11.3 (weights/README.md).
-SAMPLES = 8
+NAMINGS = ("generic", "mixamo")
+# Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: one
+# draw of the CPU-trained model misses joints or adds some (weights/README.md).
+DRAWS = 8
 
 
 class ModelMissing(RigcliError):
@@ -31,20 +38,32 @@ class ModelMissing(RigcliError):
 @dataclass
 class Rigger:
     """The pipeline with its trained models, each loaded on first use and then kept, so a batch
-    worker that rigs many files loads them once."""
+    worker that rigs many files loads them once. The models are the shipped ones (rigcli.models)
+    unless a checkpoint is given."""
 
     ordering: str = "spatial"
     seed: int = 0
     skinning: str = "diffusion"
     generator: str = "transformer"
-    samples: int = SAMPLES
+    draws: int = DRAWS
+    naming: str = "generic"
+    skeleton_checkpoint: Path | None = None  # its ordering, not `ordering`, is the one used
+    selector_checkpoint: Path | None = None
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
-        if skeleton is None:
-            skeleton = self.skeleton(mesh)
-        else:
-            check_overlap(mesh, skeleton)
+        return self.bind(mesh, self.skeleton(mesh, skeleton))
+
+    def skeleton(self, mesh: Mesh, given: Skeleton | None = None) -> Skeleton:
+        """The skeleton of `mesh`, in the mesh's frame, its joints named as `naming` asks: `given`,
+        once it is seen to fit the mesh, or else one generated."""
+        if given is not None:
+            check_overlap(mesh, given)
+            return name_joints(given, self.naming)
+        return name_joints(self.generated_skeleton(mesh), self.naming)
+
+    def bind(self, mesh: Mesh, skeleton: Skeleton) -> Rig:
+        """`mesh` bound to `skeleton` by the skinning weights."""
         return Rig(mesh, skeleton, self.weights(mesh, skeleton))
 
     def weights(self, mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
@@ -57,51 +76,59 @@ class Rigger:
 
         return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
 
-    def skeleton(self, mesh: Mesh) -> Skeleton:
-        """A skeleton for `mesh` in the mesh's frame: the shipped transformer's, or with `generator`
-        "geometric" the mesh's simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
+    def generated_skeleton(self, mesh: Mesh) -> Skeleton:
+        """The shipped transformer's skeleton for `mesh`, or with `generator` "geometric" the mesh's
+        simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
         if self.generator == "geometric":
             from rigcli.skeleton.geometric import geometric_skeleton
 
             return geometric_skeleton(mesh.vertices, mesh.faces)
         from rigcli.skeleton.generate import generate_skeleton
 
-        return generate_skeleton(mesh, self.skeleton_model, self.ordering, self.seed, self.samples,
-                                 selector=self.joint_selector)
+        model, ordering = self.skeleton_model
+        return generate_skeleton(mesh, model, ordering, self.seed, self.draws, selector=self.joint_selector)
 
     @cached_property
-    def skeleton_model(self) -> SkeletonTransformer:
+    def skeleton_model(self) -> tuple[SkeletonTransformer, str]:
+        """The skeleton transformer and the ordering it was trained on."""
         # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
-        from rigcli.skeleton.generate import load_model, weights_path
+        from rigcli.skeleton.generate import load_model
 
-        path = weights_path(self.ordering)
+        path = self.skeleton_checkpoint or skeleton_path(self.ordering)
         if not path.is_file():
             raise ModelMissing(
                 f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
                 "give one yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
-        return load_model(path)[0]
+        return load_model(path)
 
     @cached_property
     def joint_selector(self) -> JointSelector | None:
-        """The shipped joint selector, or None where weights/selector.pt is missing."""
+        """The joint selector, or None where its file is missing."""
         from rigcli.skeleton.select import installed_selector
 
-        return installed_selector()
+        return installed_selector(self.selector_checkpoint)
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:
-        from rigcli.skinning.predict import WEIGHTS, load_denoiser
+        from rigcli.skinning.predict import load_denoiser
 
-        if not WEIGHTS.is_file():
-            raise ModelMissing(f"no skinning model is installed ({WEIGHTS} is missing); use --skinning prior")
-        return load_denoiser(WEIGHTS)
+        path = skinning_path()
+        if not path.is_file():
+            raise ModelMissing(f"no skinning model is installed ({path} is missing); use --skinning prior")
+        return load_denoiser(path)
 
 
-def rig_mesh(mesh: Mesh, skeleton: Skeleton | None = None, ordering: str = "spatial", seed: int = 0,
-             skinning: str = "diffusion") -> Rig:
-    """Rig one mesh (see `Rigger.rig`)."""
-    return Rigger(ordering, seed, skinning).rig(mesh, skeleton)
+def name_joints(skeleton: Skeleton, naming: str) -> Skeleton:
+    """`skeleton` with its joints named as `naming` asks: Mixamo's names need a humanoid, and
+    anything else keeps its names with a warning."""
+    if naming == "generic":
+        return skeleton
+    names = mixamo_names(skeleton)
+    if names is None:
+        log.warning("--names mixamo: the skeleton is not a humanoid (Y up, facing +Z); its joint names are kept")
+        return skeleton
+    return Skeleton(skeleton.joints, skeleton.parents, names)
 
 
 def check_overlap(mesh: Mesh, skeleton: Skeleton) -> None:

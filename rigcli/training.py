@@ -23,7 +23,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
-from rigcli.errors import RigcliError
+from rigcli.models import read_checkpoint
 
 log = logging.getLogger("rigcli")
 
@@ -175,17 +175,6 @@ def native_bf16(device: str) -> bool:
     except OSError:
         return False
     return "avx512_bf16" in flags or "amx_bf16" in flags
-
-
-def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
-    """A checkpoint's model weights and the model config it was trained with, less its `kind`,
-    which must be `kind` (a skinning file given for a skeleton model is the user's to fix)."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    config = dict(state["model_config"])
-    found = config.pop("kind")
-    if found != kind:
-        raise RigcliError(f"{path} is a {found} checkpoint, not a {kind} one")
-    return state["model"], config
 
 
 def save(model: torch.nn.Module, optimizer: torch.optim.Optimizer, model_config: dict,

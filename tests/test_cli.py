@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import importlib
 import os
 import resource
 import subprocess
@@ -17,6 +16,7 @@ import trimesh
 from PIL import Image
 
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
+import rigcli.models
 from rigcli.cli.common import run
 from rigcli.cli.rig import command as rig_command
 from rigcli.io.gltf_rig import read_gltf_rig
@@ -84,12 +84,11 @@ def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
     assert np.median(nearest) < 0.1 * height
 
 
-@pytest.mark.parametrize("module, words", [("rigcli.skeleton.generate", "no skeleton model"),
-                                           ("rigcli.skinning.predict", "no skinning model")])
+@pytest.mark.parametrize("words", ["no skeleton model", "no skinning model"])
 def test_a_missing_model_is_one_line_and_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                 capsys: pytest.CaptureFixture, module: str, words: str) -> None:
-    monkeypatch.setattr(importlib.import_module(module), "WEIGHTS", tmp_path / "nowhere" / "model.pt")
-    skeleton = [] if "skeleton" in module else ["--skeleton", str(MANNEQUIN_RIG), "--skinning", "diffusion"]
+                                                 capsys: pytest.CaptureFixture, words: str) -> None:
+    monkeypatch.setattr(rigcli.models, "models_folder", lambda: tmp_path / "nowhere")
+    skeleton = [] if "skeleton" in words else ["--skeleton", str(MANNEQUIN_RIG), "--skinning", "diffusion"]
     with pytest.raises(SystemExit) as exit:
         run(rig_command, [str(MANNEQUIN), "-o", str(tmp_path / "out.glb"), *skeleton])
     assert exit.value.code == 2

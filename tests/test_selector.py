@@ -15,9 +15,10 @@ from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.generate import choose, load_model, model_inputs, weights_path
+from rigcli.models import selector_path, skeleton_path
+from rigcli.skeleton.generate import choose, load_model, model_inputs
 from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import (WEIGHTS, JointSelector, SelectorConfig, joint_features, joint_patches, kept,
+from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, kept,
                                    load_selector, selected)
 from rigcli.skeleton.tokens import encode
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
@@ -112,15 +113,15 @@ def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
 
 
 @requires_shared
-@pytest.mark.skipif(not WEIGHTS.is_file(), reason="no joint selector is installed")
+@pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
 def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:
     # The pineapple's crown makes the curve skeleton branch again and again: 74 joints where the
     # artist placed 30, CD-J2J 6.4. The selector keeps and moves 38 of them and scores 4.2; one that
     # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
-    cloud, curve, cube = model_inputs(mesh, load_model(weights_path("spatial"))[0])
-    kept = selected(load_selector(WEIGHTS), curve, cloud)
+    cloud, curve, cube = model_inputs(mesh, load_model(skeleton_path("spatial"))[0])
+    kept = selected(load_selector(selector_path()), curve, cloud)
     in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
     score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)

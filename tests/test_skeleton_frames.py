@@ -46,8 +46,8 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
     # memorized car's wheels are off its curve skeleton.
     monkeypatch.setattr(generate_module, "onto_curve", lambda joints, curve: joints)
     monkeypatch.setattr(generate_module, "agreed", lambda skeletons, curve: None)
-    for samples in (1, 4):  # greedy, and the nearest of sampled skeletons
-        skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", samples=samples)
+    for draws in (1, 4):  # greedy, and the nearest of sampled skeletons
+        skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", draws=draws)
         # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
         assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
         assert len(skeleton) == len(rig.skeleton)

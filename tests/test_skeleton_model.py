@@ -21,10 +21,11 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.npz import write_articulation_npz
 from rigcli.io.rignet import read_rignet
 from rigcli.layers import KVCache, farthest_points
-from rigcli.pipeline import SAMPLES
+from rigcli.models import skeleton_path
+from rigcli.pipeline import DRAWS
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, prior_input, weights_path
+from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, prior_input
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
@@ -198,7 +199,7 @@ def test_side_by_side_decoding_matches_one_at_a_time() -> None:
 
 
 def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() -> None:
-    model, _ = load_model(weights_path("spatial"))
+    model, _ = load_model(skeleton_path("spatial"))
     mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
     cloud, curve, _ = model_inputs(mesh, model)
     points, prior = torch.tensor(cloud, dtype=torch.float32), prior_input(model, curve)
@@ -315,6 +316,6 @@ def test_the_shipped_model_finds_a_held_out_artists_skeleton() -> None:
     assert is_held_out("quaternius_Pug", 3)
     mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
     truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
-    model, ordering = load_model(weights_path("spatial"))
-    skeleton = generate_skeleton(mesh, model, ordering, samples=SAMPLES)
+    model, ordering = load_model(skeleton_path("spatial"))
+    skeleton = generate_skeleton(mesh, model, ordering, draws=DRAWS)
     assert skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))["cd_j2j"] < 7.0

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from rigcli.errors import RigcliError
-from rigcli.training import TrainConfig, learning_rate, read_checkpoint, train
+from rigcli.models import read_checkpoint
+from rigcli.training import TrainConfig, learning_rate, train
 
 
 class Regression(torch.nn.Module):

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.pipeline import GENERATORS, SAMPLES, SKINNINGS
+from rigcli.pipeline import DRAWS, GENERATORS, SKINNINGS
 from rigcli.skeleton.tokens import ORDERINGS
 
 
@@ -17,7 +17,7 @@ def rigger_options(command: Callable) -> Callable:
                      help="Skeleton model: spatial, or hier (root-first hierarchy)."),
         click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
                      help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline."),
-        click.option("--samples", default=SAMPLES, show_default=True, type=click.IntRange(1, 64),
+        click.option("--samples", "draws", default=DRAWS, show_default=True, type=click.IntRange(1, 64),
                      help="Skeletons the transformer draws, keeping the curve skeleton's joints they agree on; "
                           "1 decodes greedily, as the paper."),
         click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,

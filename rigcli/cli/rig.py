@@ -16,14 +16,9 @@ from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.pipeline import ModelMissing, Rigger, check_overlap
-from rigcli.rig import Rig, Skeleton
-from rigcli.skeleton.names import mixamo_names
+from rigcli.pipeline import NAMINGS, ModelMissing, Rigger
 
 log = logging.getLogger("rigcli")
-
-NAMINGS = ("generic", "mixamo")
-
 
 @click.command(name="rig")
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
@@ -44,7 +39,7 @@ NAMINGS = ("generic", "mixamo")
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 @rigger_options
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            ordering: str, seed: int, generator: str, samples: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
+            ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
@@ -63,20 +58,15 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()
     mesh = load_mesh(input_path)
-    rigger = Rigger(ordering, seed, skinning, generator, samples)
+    rigger = Rigger(ordering, seed, skinning, generator, draws, naming)
     try:
-        if skeleton is not None:
-            bones = read_rignet(skeleton)[0]
-            check_overlap(mesh, bones)
-        else:
-            bones = rigger.skeleton(mesh)
-        bones = named(bones, naming)
+        bones = rigger.skeleton(mesh, read_rignet(skeleton)[0] if skeleton is not None else None)
         if skeleton_only is not None:
             write_rignet(skeleton_only, bones)
             log.info("wrote %s", skeleton_only)
         if not outputs and preview is None:
             return 0
-        rig = Rig(mesh, bones, rigger.weights(mesh, bones))
+        rig = rigger.bind(mesh, bones)
     except ModelMissing as error:
         click.echo(f"rig: {error}", err=True)
         return EXIT_UNAVAILABLE
@@ -90,16 +80,6 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         len(rig.skeleton), len(mesh.vertices), time.perf_counter() - start,
     )
     return 0
-
-
-def named(skeleton: Skeleton, naming: str) -> Skeleton:
-    """`skeleton` with its joints named as `naming` asks: Mixamo's names need a humanoid, and
-    anything else keeps its names with a warning."""
-    names = mixamo_names(skeleton) if naming == "mixamo" else skeleton.names
-    if names is None:
-        log.warning("--names mixamo: the skeleton is not a humanoid (Y up, facing +Z); its joint names are kept")
-        return skeleton
-    return Skeleton(skeleton.joints, skeleton.parents, names)
 
 
 def main() -> None:

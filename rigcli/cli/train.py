@@ -19,7 +19,8 @@ from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
-from rigcli.training import TrainConfig, read_checkpoint
+from rigcli.models import read_checkpoint
+from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 

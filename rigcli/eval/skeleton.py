@@ -7,8 +7,8 @@ Each distance is the mean of the two directions' mean nearest distances, in the 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from rigcli.geometry import bone_segments, chamfer, nearest_on_segments, point_segment_distances, points_along
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 
@@ -43,41 +43,6 @@ def skeleton_metrics(pred: Skeleton, gt: Skeleton, cube: UnitCube) -> dict[str, 
     }
 
 
-def chamfer(a: np.ndarray, b: np.ndarray) -> float:
-    """Symmetric Chamfer distance between point sets `(N,3)` and `(M,3)`."""
-    forward = cKDTree(b).query(a)[0].mean()
-    backward = cKDTree(a).query(b)[0].mean()
-    return float(forward + backward) / 2
-
-
-def bone_segments(skeleton: Skeleton) -> np.ndarray:
-    """Bone segments `(B,2,3)`; a single joint, having no bones, is a segment of length zero."""
-    bones = skeleton.bones if len(skeleton) > 1 else np.zeros((1, 2), np.int64)
-    return skeleton.joints[bones]
-
-
-def point_segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
-    """Distance `(P,)` from each point to the nearest of the segments `(S,2,3)`."""
-    return nearest_on_segments(points, segments)[1]
-
-
-def nearest_on_segments(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each point `(P,3)`, the nearest point `(P,3)` on any of the segments `(S,2,3)` and its distance `(P,)`."""
-    start, direction = segments[:, 0], segments[:, 1] - segments[:, 0]
-    length_squared = (direction**2).sum(axis=1)
-    offset = points[:, None, :] - start[None]
-    along = (offset * direction[None]).sum(axis=2) / np.maximum(length_squared, 1e-300)
-    nearest = start[None] + along.clip(0.0, 1.0)[..., None] * direction[None]  # (P,S,3)
-    distances = np.linalg.norm(points[:, None, :] - nearest, axis=2)
-    closest = distances.argmin(axis=1)
-    rows = np.arange(len(points))
-    return nearest[rows, closest], distances[rows, closest]
-
-
 def sample_bones(skeleton: Skeleton, spacing: float) -> np.ndarray:
     """Points along every bone, both ends included, at most `spacing` apart."""
-    samples = []
-    for start, end in bone_segments(skeleton):
-        steps = max(1, int(np.ceil(np.linalg.norm(end - start) / spacing)))
-        samples.append(start + np.linspace(0.0, 1.0, steps + 1)[:, None] * (end - start))
-    return np.concatenate(samples)
+    return np.concatenate([points_along(start, end, spacing) for start, end in bone_segments(skeleton)])

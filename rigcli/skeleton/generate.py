@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
 from rigcli.errors import RigcliError, SkeletonError
-from rigcli.eval.skeleton import chamfer
+from rigcli.geometry import chamfer
+from rigcli.models import read_checkpoint
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
@@ -21,9 +21,7 @@ from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.select import JointSelector, selected
 from rigcli.skeleton.tokens import BINS, decode
-from rigcli.training import read_checkpoint
 
-WEIGHTS = Path(__file__).resolve().parents[2] / "weights"
 # Of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9. For the vote
 # over 8 draws, 1.2 scored better than 1.0 on the tuning sets in 11 of 12 batches of draws (both
 # sets, 4 seeds spatial, 2 hier) and tied in one; it keeps a joint or two more (weights/README.md).
@@ -35,10 +33,6 @@ COPY_BOOST = 2.0
 # it (`agreed`). Chosen on the same two sets among 16 settings: reach 4 or 6 bins, a quarter or a half,
 # 8 or 16 draws, leaves kept or not.
 AGREEMENT_REACH, AGREEMENT_SHARE = 6 / BINS, 0.25
-
-
-def weights_path(ordering: str) -> Path:
-    return WEIGHTS / f"skeleton_{ordering}.pt"
 
 
 def load_model(path: str | os.PathLike) -> tuple[SkeletonTransformer, str]:
@@ -55,13 +49,13 @@ def generate_skeleton(
     model: SkeletonTransformer,
     ordering: str,
     seed: int = 0,
-    samples: int = 1,
+    draws: int = 1,
     attempts: int = 4,
     selector: JointSelector | None = None,
 ) -> Skeleton:
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
-    With `samples` 1 the first attempt is greedy, as the paper decodes; with more, each attempt
+    With `draws` 1 the first attempt is greedy, as the paper decodes; with more, each attempt
     samples that many sequences side by side and keeps the curve skeleton's joints the draws agree
     on (`choose`). Greedy decoding of a model trained on two cores piles joints into one limb;
     sampling spreads them, and the curve skeleton, which knows where the limbs are, holds what
@@ -72,7 +66,7 @@ def generate_skeleton(
     cloud, curve, cube = model_inputs(mesh, model, seed)
     candidates = curve if selector is None else selected(selector, curve, cloud)
     for attempt in range(attempts):
-        sequences = draw(model, cloud, curve, samples, seed + attempt, greedy=samples == 1 and attempt == 0)
+        sequences = draw(model, cloud, curve, draws, seed + attempt, greedy=draws == 1 and attempt == 0)
         skeleton = choose(sequences, ordering, cloud, curve, candidates)
         if skeleton is not None:
             return Skeleton(cube.invert(from_paper_frame(skeleton.joints)), skeleton.parents, skeleton.names)

@@ -7,16 +7,13 @@ spurs that bumps on the surface leave, and keep a few joints along each branch.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import scipy.ndimage
 import scipy.sparse
 import skimage.morphology
-from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
-from scipy.spatial import cKDTree
+from scipy.sparse.csgraph import minimum_spanning_tree
 
-from rigcli.eval.skeleton import point_segment_distances
+from rigcli.geometry import bridges, point_segment_distances, voxel_graph, voxel_index
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton, default_names
 
@@ -30,9 +27,6 @@ DEVIATION = 0.02
 # ... and straight stretches longer than this get evenly spaced joints, as limbs have.
 BONE_LENGTH = 0.1
 
-# Half of the 26-neighbourhood: each voxel links to these neighbours, and the others link to it.
-NEIGHBOUR_OFFSETS = np.array([o for o in itertools.product((-1, 0, 1), repeat=3) if o > (0, 0, 0)])
-
 
 def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int = RESOLUTION) -> Skeleton:
     """The curve skeleton of the mesh's solid as a `Skeleton` in the mesh's frame, rooted near its centre.
@@ -41,12 +35,13 @@ def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int 
     """
     occupancy, origin, pitch = solid_voxels(vertices, faces, resolution)
     solid = origin + pitch * np.argwhere(occupancy)
-    voxels = np.argwhere(curve_skeleton(occupancy))
+    curve = curve_skeleton(occupancy)
+    voxels = np.argwhere(curve)
     if len(voxels) < 2:
         return principal_axis_bone(solid)
     points = origin + pitch * voxels
     size = pitch * resolution
-    neighbours = adjacency(spanning_tree(points, voxel_graph(voxels, occupancy.shape)))
+    neighbours = adjacency(spanning_tree(curve, voxels))
     prune_spurs(neighbours, points, SPUR_LENGTH * size)
     nodes, bones = simplified_bones(neighbours, points, DEVIATION * size, BONE_LENGTH * size)
     joints = points[nodes]
@@ -81,42 +76,11 @@ def principal_axis_bone(points: np.ndarray) -> Skeleton:
     return Skeleton(centre + np.outer(ends, axis), np.array([-1, 0]), default_names(2))
 
 
-def voxel_graph(voxels: np.ndarray, shape: tuple[int, ...]) -> scipy.sparse.csr_matrix:
-    """Links `(N,N)` between 26-neighbouring voxels, weighted by their distance in voxels.
-
-    The solid's grid has a margin of empty voxels, so no neighbour falls off it.
-    """
-    index = np.full(shape, -1)
-    index[tuple(voxels.T)] = np.arange(len(voxels))
-    rows, columns, lengths = [], [], []
-    for offset in NEIGHBOUR_OFFSETS:
-        neighbour = index[tuple((voxels + offset).T)]
-        linked = np.flatnonzero(neighbour >= 0)
-        rows.append(linked)
-        columns.append(neighbour[linked])
-        lengths.append(np.full(len(linked), np.linalg.norm(offset)))
-    size = (len(voxels), len(voxels))
-    return scipy.sparse.csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(columns))), size)
-
-
-def spanning_tree(points: np.ndarray, graph: scipy.sparse.csr_matrix) -> scipy.sparse.coo_matrix:
-    """The shortest tree over the graph's links, separate pieces joined at their closest points."""
-    while (found := connected_components(graph, directed=False))[0] > 1:
-        graph = graph + closest_links(points, found[1])
-    return minimum_spanning_tree(graph).tocoo()
-
-
-def closest_links(points: np.ndarray, piece: np.ndarray) -> scipy.sparse.csr_matrix:
-    """For each piece, a link from its point nearest another piece to that piece's point (Boruvka)."""
-    starts, ends, lengths = [], [], []
-    for label in np.unique(piece):
-        inside, outside = np.flatnonzero(piece == label), np.flatnonzero(piece != label)
-        distance, nearest = cKDTree(points[outside]).query(points[inside])
-        closest = distance.argmin()
-        starts.append(inside[closest])
-        ends.append(outside[nearest[closest]])
-        lengths.append(distance[closest])
-    return scipy.sparse.csr_matrix((lengths, (starts, ends)), (len(points), len(points)))
+def spanning_tree(occupancy: np.ndarray, voxels: np.ndarray) -> scipy.sparse.coo_matrix:
+    """The shortest tree `(N,N)` over the links between 26-neighbouring `voxels` (the True ones of
+    `occupancy`), separate pieces bridged, in lengths of voxels."""
+    index = voxel_index(voxels, occupancy.shape)
+    return minimum_spanning_tree(voxel_graph(voxels, index) + bridges(occupancy, voxels, index)).tocoo()
 
 
 def adjacency(tree: scipy.sparse.coo_matrix) -> list[set[int]]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigcli.eval.skeleton import bone_segments, nearest_on_segments
+from rigcli.geometry import bone_segments, nearest_on_segments
 from rigcli.rig import Skeleton
 from rigcli.skeleton.geometric import geometric_skeleton
 

@@ -24,11 +24,10 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from rigcli.layers import Block, fourier_features, fourier_frequencies
+from rigcli.models import read_checkpoint, selector_path
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import pruned
-from rigcli.training import read_checkpoint
 
-WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "selector.pt"
 # Neighbours of a joint among the surface points whose distances say how thick the body is there.
 NEIGHBOURS = (1, 8, 32)
 FEATURES = 4 + len(NEIGHBOURS) + 7
@@ -181,7 +180,8 @@ def load_selector(path: str | os.PathLike) -> JointSelector:
     return model.eval()
 
 
-def installed_selector(path: Path = WEIGHTS) -> JointSelector | None:
-    """The selector at `path`, or None where there is no such file: the transformer's draws then
-    vote on the whole curve skeleton."""
+def installed_selector(path: Path | None = None) -> JointSelector | None:
+    """The selector at `path` (the shipped one by default), or None where there is no such file:
+    the transformer's draws then vote on the whole curve skeleton."""
+    path = selector_path() if path is None else path
     return load_selector(path) if path.is_file() else None

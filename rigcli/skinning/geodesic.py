@@ -13,17 +13,13 @@ import scipy.ndimage
 import scipy.sparse
 import scipy.sparse.linalg
 import scipy.spatial
-from scipy.sparse.csgraph import dijkstra, minimum_spanning_tree
+from scipy.sparse.csgraph import dijkstra
 
+from rigcli.geometry import bridges, point_segment_distances, points_along, symmetric, voxel_graph, voxel_index
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton
 from rigcli.skinning.parts import weld
-
-# Half of the 26 neighbour offsets; the graph adds each edge in both directions.
-NEIGHBOURS = np.array(
-    [(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) > (0, 0, 0)]
-)
 
 # Voxels a path through the grid may overshoot: each end snaps to a voxel centre.
 SLACK = 2.0
@@ -66,9 +62,9 @@ def volumetric_geodesic_distances(
     occupancy, origin, pitch = solid_voxels(vertices, faces, resolution)
     cells = np.argwhere(occupancy)
     centres = origin + pitch * cells
-    index = np.full(np.array(occupancy.shape) + 2, -1, np.int64)  # a -1 border spares bound checks
-    index[tuple((cells + 1).T)] = np.arange(len(cells))
-    graph = voxel_graph(cells, index, pitch) + bridges(occupancy, cells, index, pitch)
+    index = voxel_index(cells, occupancy.shape)
+    one_way = voxel_graph(cells, index, pitch)
+    graph = one_way + one_way.T + bridges(occupancy, cells, index, pitch)
     segments = owned_segments(joints, skeleton.parents)
     graph = source_edges(graph, bone_samples(*segments, pitch / 2), centres)
 
@@ -158,49 +154,6 @@ def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> tuple[scipy.
     return laplacian.tocsr(), np.bincount(faces.ravel(), np.repeat(twice_area / 6, 3), minlength=len(vertices))
 
 
-def voxel_graph(cells: np.ndarray, index: np.ndarray, pitch: float) -> scipy.sparse.csr_matrix:
-    """Symmetric `(N,N)` graph joining each voxel to its solid 26-neighbours at their centre distance."""
-    rows, cols, lengths = [], [], []
-    for step in NEIGHBOURS:
-        other = index[tuple((cells + 1 + step).T)]
-        keep = other >= 0
-        rows.append(np.flatnonzero(keep))
-        cols.append(other[keep])
-        lengths.append(np.full(keep.sum(), pitch * np.linalg.norm(step)))
-    return symmetric(np.concatenate(rows), np.concatenate(cols), np.concatenate(lengths), len(cells))
-
-
-def bridges(
-    occupancy: np.ndarray, cells: np.ndarray, index: np.ndarray, pitch: float
-) -> scipy.sparse.csr_matrix:
-    """Straight edges that join the 26-connected pieces of the solid along a minimum spanning tree.
-
-    Candidate pairs come from the voxel Voronoi diagram: two neighbouring empty cells whose nearest
-    solid voxels lie in different pieces; the spanning tree keeps each piece's shortest way out.
-    """
-    labels, pieces = scipy.ndimage.label(occupancy, structure=np.ones((3, 3, 3)))
-    if pieces <= 1:
-        return scipy.sparse.csr_matrix((len(cells), len(cells)))
-    nearest = scipy.ndimage.distance_transform_edt(~occupancy, return_distances=False, return_indices=True)
-    owner = index[tuple(nearest + 1)]
-    piece = labels[tuple(cells.T)] - 1
-    a = np.concatenate([np.delete(owner, -1, axis).ravel() for axis in range(3)])
-    b = np.concatenate([np.delete(owner, 0, axis).ravel() for axis in range(3)])
-    keep = piece[a] != piece[b]
-    a, b = a[keep], b[keep]
-    length = pitch * np.linalg.norm(cells[a] - cells[b], axis=1)
-    # Shortest candidate per pair of pieces: sort by length, keep each pair's first.
-    order = np.argsort(length, kind="stable")
-    pairs = np.sort(np.stack([piece[a], piece[b]], axis=1)[order], axis=1)
-    pairs, first = np.unique(pairs, axis=0, return_index=True)
-    chosen = order[first]
-    between = scipy.sparse.csr_matrix((length[chosen], pairs.T), shape=(pieces, pieces))
-    tree = minimum_spanning_tree(between).tocoo()
-    lookup = {(p, q): i for (p, q), i in zip(pairs.tolist(), chosen.tolist())}
-    picked = np.array([lookup[(p, q)] for p, q in zip(tree.row.tolist(), tree.col.tolist())])
-    return symmetric(a[picked], b[picked], length[picked], len(cells))
-
-
 def owned_segments(joints: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The bones as segments: heads `(S,3)`, tails `(S,3)` and the joint that owns each `(S,)`.
 
@@ -221,8 +174,7 @@ def bone_samples(
     """Per joint, points no further than `spacing` apart along the segments it owns (every joint owns one)."""
     points = [[] for _ in range(owner.max() + 1)]
     for head, tail, joint in zip(heads, tails, owner):
-        steps = int(np.ceil(np.linalg.norm(tail - head) / spacing)) + 1
-        points[joint].append(head + np.linspace(0, 1, steps)[:, None] * (tail - head))
+        points[joint].append(points_along(head, tail, spacing))
     return [np.concatenate(p) for p in points]
 
 
@@ -230,13 +182,8 @@ def segment_distances(
     points: np.ndarray, heads: np.ndarray, tails: np.ndarray, owner: np.ndarray
 ) -> np.ndarray:
     """`(P,J)` straight-line distance from each point to the nearest segment each joint owns."""
-    distances = np.full((len(points), owner.max() + 1), np.inf)
-    for head, tail, joint in zip(heads, tails, owner):
-        bone = tail - head
-        along = np.clip((points - head) @ bone / max(bone @ bone, 1e-24), 0, 1)
-        gap = np.linalg.norm(points - head - along[:, None] * bone, axis=1)
-        distances[:, joint] = np.minimum(distances[:, joint], gap)
-    return distances
+    segments = np.stack([heads, tails], axis=1)
+    return np.stack([point_segment_distances(points, segments[owner == joint]) for joint in range(owner.max() + 1)], axis=1)
 
 
 def source_edges(
@@ -264,7 +211,3 @@ def source_edges(
     graph = scipy.sparse.csr_matrix((graph.data, graph.indices, graph.indptr), shape=(count, size))
     return scipy.sparse.vstack([graph, sources]).tocsr()
 
-
-def symmetric(a: np.ndarray, b: np.ndarray, lengths: np.ndarray, count: int) -> scipy.sparse.csr_matrix:
-    both = (np.concatenate([a, b]), np.concatenate([b, a]))
-    return scipy.sparse.csr_matrix((np.concatenate([lengths, lengths]), both), shape=(count, count))

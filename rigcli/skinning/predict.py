@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import logging
 import os
-from pathlib import Path
 
 import numpy as np
 import scipy.spatial
 import torch
 import trimesh
 
+from rigcli.models import read_checkpoint
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.model import SkinningDenoiser, SkinningModelConfig, nearest_points
 from rigcli.skinning.parts import part_features
-from rigcli.training import read_checkpoint
 
 log = logging.getLogger("rigcli")
-
-WEIGHTS = Path(__file__).resolve().parents[2] / "weights" / "skinning.pt"
 
 QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex meshes
 
@@ -61,7 +58,7 @@ def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
     return (prior > 0).float() @ adjacent > 0
 
 
-def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
+def load_denoiser(path: str | os.PathLike) -> SkinningDenoiser:
     """The denoiser from a checkpoint (its config inside; optimizer state ignored)."""
     weights, config = read_checkpoint(path, "skinning")
     model = SkinningDenoiser(SkinningModelConfig(**config))
