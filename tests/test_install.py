@@ -25,10 +25,11 @@ def test_an_installed_rig_finds_the_models_it_installed(tmp_path: Path) -> None:
     clone = tmp_path / "clone"
     assert run("git", "clone", "-q", ROOT, clone, cwd=tmp_path).returncode == 0
     venv = tmp_path / "venv"
-    assert run(sys.executable, "-m", "venv", venv, cwd=tmp_path).returncode == 0
+    assert run(sys.executable, "-m", "venv", "--without-pip", venv, cwd=tmp_path).returncode == 0
     python = venv / "bin" / "python"
-    # The dependencies come from this environment, offline: its packages are on the new one's path,
-    # after its own (where rigcli goes); the .pth files there, such as an editable rigcli's, are not read.
+    # The dependencies, pip and setuptools come from this environment, offline: its packages are on
+    # the new one's path, after its own (where rigcli goes); the .pth files there, such as an
+    # editable rigcli's, are not read.
     site = Path(run(python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])", cwd=tmp_path).stdout.strip())
     (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     install = run(python, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", clone, cwd=tmp_path)
