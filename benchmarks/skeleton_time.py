@@ -5,7 +5,7 @@
 The issue's target: a 20k-face mesh gets its skeleton in under 5 s on this machine. Rows: both
 orderings with `rig`'s 8 draws and greedy (`--samples 1`), and the geometric baseline
 (`--generator geometric`), whose time is the ratio's denominator. Each is the skeleton stage alone
-(`generate_skeleton`: points, curve skeleton, the joint selector when installed, encoder,
+(`Rigger.skeleton`: points, curve skeleton, the joint selector when installed, encoder,
 decoding, the vote), best of `preprocess.py`'s REPEATS runs, models loaded beforehand, for each of
 `--seeds` seeds: the time depends on the draws, since decoding lasts until the longest of them ends.
 """
@@ -21,10 +21,9 @@ from rich.table import Table
 
 from preprocess import REPEATS, SHARED, best_time, with_face_count
 from rigcli.io.mesh import load_mesh
+from rigcli.pipeline import Rigger
 from rigcli.rig import Mesh
-from rigcli.skeleton.generate import generate_skeleton, load_model, weights_path
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import installed_selector
 
 
 def main() -> None:
@@ -38,13 +37,14 @@ def main() -> None:
 
     baseline, skeleton = best_time(geometric_skeleton, vertices, faces)
     rows = [("geometric baseline", "-", [baseline], len(skeleton))]
-    selector = installed_selector()
     for ordering in ("spatial", "hier"):
-        model, _ = load_model(weights_path(ordering))
-        for samples in (8, 1):
-            runs = [best_time(generate_skeleton, mesh, model, ordering, seed, samples, 4, selector)
-                    for seed in range(args.seeds)]
-            rows.append((f"transformer, {ordering}", str(samples), [seconds for seconds, _ in runs], len(runs[0][1])))
+        for draws in (8, 1):
+            rigger = Rigger(ordering, draws=draws)
+            runs = []
+            for seed in range(args.seeds):
+                rigger.seed = seed  # the models stay loaded
+                runs.append(best_time(rigger.skeleton, mesh))
+            rows.append((f"transformer, {ordering}", str(draws), [seconds for seconds, _ in runs], len(runs[0][1])))
 
     table = Table(title=f"{args.mesh.name} at {len(faces)} faces, best of {REPEATS}, seeds 0-{args.seeds - 1}")
     for column in ("skeleton", "draws", "median s", "slowest s", "× baseline", "joints (seed 0)"):

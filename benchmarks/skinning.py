@@ -28,11 +28,9 @@ from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
 from peak_memory import measured
 from preprocess import with_face_count
 from rigcli.data.synth.generate import generate
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skinning.geodesic import geodesic_prior
-from rigcli.skinning.model import SkinningDenoiser
-from rigcli.skinning.predict import diffusion_weights, load_denoiser
 from skinning_quality import add_model_option, checkpoint_label, chosen_checkpoint
 
 VERTEX_COUNTS = (5_000, 20_000, 100_000)
@@ -53,17 +51,12 @@ def humanoid(vertex_count: int) -> tuple[Mesh, Skeleton]:
     return Mesh.from_arrays(SIZE * cube.apply(vertices), faces), skeleton
 
 
-def skinning_weights(mesh: Mesh, skeleton: Skeleton, model: SkinningDenoiser | None) -> np.ndarray:
-    """The prior, and the diffusion model on top of it when there is one."""
-    prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
-    return prior if model is None else diffusion_weights(mesh, skeleton, prior, model)
-
-
 def cost(mesh: Mesh, skeleton: Skeleton, checkpoint: Path | None) -> tuple[float, float]:
-    """Seconds and peak MiB of `skinning_weights`; run it in a fresh process (see peak_memory.py)."""
-    model = None if checkpoint is None else load_denoiser(checkpoint)
-    skinning_weights(*humanoid(WARM_UP), model)
-    _, seconds, mib = measured(skinning_weights, mesh, skeleton, model)
+    """Seconds and peak MiB of `rig`'s weights: the prior, and the diffusion model on top of it given
+    a checkpoint; run it in a fresh process (see peak_memory.py)."""
+    rigger = Rigger(skinning="prior" if checkpoint is None else "diffusion", skinning_checkpoint=checkpoint)
+    rigger.weights(*humanoid(WARM_UP))
+    _, seconds, mib = measured(rigger.weights, mesh, skeleton)
     return seconds, mib
 
 

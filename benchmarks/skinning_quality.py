@@ -29,10 +29,11 @@ from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
 from rigcli.eval.skinning import Weights, deformation_error, skinning_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.models import skinning_path
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skinning.geodesic import geodesic_prior, owned_segments, segment_distances, weights_from_distances
-from rigcli.skinning.predict import WEIGHTS, diffusion_weights, load_denoiser
+from rigcli.skinning.geodesic import owned_segments, segment_distances, weights_from_distances
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -47,10 +48,6 @@ FOOTNOTE = (
     "Blender's Armature modifier leaves a vertex no group holds (weight 1 on the root, which these poses never\n"
     "turn). Ratios are to the geodesic prior's mean."
 )
-
-
-def prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
-    return geodesic_prior(mesh.vertices, mesh.faces, skeleton)
 
 
 def straight_line_prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
@@ -72,11 +69,11 @@ def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
 def methods(checkpoint: Path | None, python: str | None, scale: float) -> dict[str, Method]:
     """Prior and straight-line prior always; diffusion given a checkpoint, bone heat given a bpy Python
     (Blender seeing the mesh times `scale`)."""
-    chosen = {"prior": timed(prior), "straight line": timed(straight_line_prior)}
+    chosen = {"prior": timed(Rigger(skinning="prior").weights), "straight line": timed(straight_line_prior)}
     if checkpoint is not None:
-        model = load_denoiser(checkpoint)
-        chosen["diffusion"] = timed(
-            lambda mesh, skeleton: diffusion_weights(mesh, skeleton, prior(mesh, skeleton), model))
+        rigger = Rigger(skinning="diffusion", skinning_checkpoint=checkpoint)
+        rigger.skinning_model  # loaded before the first model is timed
+        chosen["diffusion"] = timed(rigger.weights)
     if python is not None:
         def blender(mesh: Mesh, skeleton: Skeleton) -> tuple[np.ndarray, float]:
             result = bone_heat(mesh.vertices, mesh.faces, skeleton, python, scale)
@@ -109,15 +106,15 @@ def evaluate(folder: Path, name: str, chosen: dict[str, Method]) -> dict:
 
 
 def add_model_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", type=Path, help=f"skinning weights or a training checkpoint (default {WEIGHTS})")
+    parser.add_argument("--model", type=Path, help=f"skinning weights or a training checkpoint (default {skinning_path()})")
 
 
 def chosen_checkpoint(choice: Path | None) -> Path | None:
     """`--model`, else the shipped weights; None (with a note on stdout) when there are none."""
-    if choice is None and not WEIGHTS.is_file():
-        print(f"diffusion skipped: {WEIGHTS} does not exist (pass --model, e.g. a training checkpoint)")
+    if choice is None and not skinning_path().is_file():
+        print(f"diffusion skipped: {skinning_path()} does not exist (pass --model, e.g. a training checkpoint)")
         return None
-    return choice or WEIGHTS
+    return choice or skinning_path()
 
 
 def checkpoint_label(path: Path) -> str:

@@ -49,6 +49,7 @@ class Rigger:
     naming: str = "generic"
     skeleton_checkpoint: Path | None = None  # its ordering, not `ordering`, is the one used
     selector_checkpoint: Path | None = None
+    skinning_checkpoint: Path | None = None
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
@@ -113,7 +114,7 @@ class Rigger:
     def skinning_model(self) -> SkinningDenoiser:
         from rigcli.skinning.predict import load_denoiser
 
-        path = skinning_path()
+        path = self.skinning_checkpoint or skinning_path()
         if not path.is_file():
             raise ModelMissing(f"no skinning model is installed ({path} is missing); use --skinning prior")
         return load_denoiser(path)
