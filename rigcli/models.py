@@ -10,11 +10,24 @@ from __future__ import annotations
 import os
 import site
 import sys
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from rigcli.errors import RigcliError
 
 INSTALLED = Path("share") / "rigcli" / "weights"
+
+
+@dataclass
+class ModelConfig:
+    """A model's sizes, saved beside its weights (`to_dict`), so it can be rebuilt from the file alone."""
+
+    width: int = 128
+    heads: int = 4
+    points: int = 4096  # surface points the model reads, in training and at inference
+
+    def to_dict(self) -> dict:
+        return asdict(self)
 
 
 def models_folder() -> Path:

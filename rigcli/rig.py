@@ -211,11 +211,3 @@ def top_k_weights(weights: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{int((total <= 0).sum())} vertices have no positive weight")
     return index, top / total
 
-
-def normalize_rows(weights: np.ndarray) -> np.ndarray:
-    """Rows scaled to sum to 1; all-zero rows are an error, not silently uniform."""
-    weights = np.asarray(weights, np.float64).clip(min=0.0)
-    total = weights.sum(axis=1, keepdims=True)
-    if (total <= 0).any():
-        raise ValueError(f"{int((total <= 0).sum())} vertices have no positive weight")
-    return weights / total

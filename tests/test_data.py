@@ -20,7 +20,7 @@ from conftest import RIGGED, TRAIN, requires_shared
 from rigcli.data.augment import plausible_pose, pose_rig
 from rigcli.data.build import build_dataset
 from rigcli.data.curate import curate
-from rigcli.data.dataset import RigDataset, is_held_out
+from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.data.stats import histogram
 from rigcli.data.synth.body import body_mesh, shape_weights
 from rigcli.data.synth.draft import SkeletonBuilder
@@ -196,7 +196,7 @@ def built(tmp_path_factory) -> Path:
 
 @requires_shared
 def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) -> None:
-    dataset = RigDataset(built)
+    dataset = list(iter_samples(built))
     assert len(dataset) == 12
     uuids = {sample.uuid for sample in dataset}
     assert {"figure0", "figure0_pose1", "assimp_dwarf", "bw_rat_pose1"} <= uuids
@@ -220,7 +220,7 @@ def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) 
 
 @requires_shared
 def test_build_records_categories_and_poses(built: Path) -> None:
-    by_uuid = {sample.uuid: sample for sample in RigDataset(built)}
+    by_uuid = {sample.uuid: sample for sample in list(iter_samples(built))}
     assert by_uuid["figure1_pose1"].category == "figure"
     assert by_uuid["assimp_dwarf"].category == "humanoid"
     assert by_uuid["bw_Wolf_dae_pose1"].category == "quadruped"
@@ -250,7 +250,7 @@ def test_stats_prints_the_counts_and_draws_the_histogram(built: Path, tmp_path: 
     lines = [line.split() for line in result.stdout.splitlines()]
     assert ["12", "samples"] in lines
     assert ["figure", "6", "50.0%"] in lines
-    bones = [len(sample.rig.skeleton) - 1 for sample in RigDataset(built)]
+    bones = [len(sample.rig.skeleton) - 1 for sample in list(iter_samples(built))]
     for first, last, count in histogram(np.array(bones)):
         row = next(line for line in lines if line[:1] == [f"{first}-{last}"])
         assert row[1] == str(count)
@@ -278,7 +278,7 @@ def test_the_test_set_is_refused(tmp_path: Path) -> None:
 
 def test_generated_samples_are_built_with_their_family(tmp_path: Path) -> None:
     report = build_dataset(tmp_path, [], synth=2, seed=11, poses=3, workers=1)
-    samples = RigDataset(tmp_path)
+    samples = list(iter_samples(tmp_path))
     assert report["failed"] == {} and report["posed_samples"] == 0
     assert report["samples"] == len(samples) == 2 - sum(report["dropped"].values())
     assert all(sample.category not in ("", "unknown") for sample in samples)

@@ -17,9 +17,9 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.models import selector_path, skeleton_path
 from rigcli.skeleton.generate import choose, load_model, model_inputs
-from rigcli.skeleton.postprocess import pruned
-from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, kept,
-                                   load_selector, selected)
+from rigcli.skeleton.postprocess import prune
+from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, keep_mask,
+                                   load_selector, select_joints)
 from rigcli.skeleton.tokens import encode
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
 
@@ -31,7 +31,7 @@ def arm_curve() -> Skeleton:
 
 
 def test_pruning_keeps_the_marked_joints_the_root_and_branch_points_and_reattaches_children() -> None:
-    kept = pruned(arm_curve(), np.array([0, 0, 1, 0, 0, 1], bool))
+    kept = prune(arm_curve(), np.array([0, 0, 1, 0, 0, 1], bool))
     assert kept.names == ("root", "spine", "head", "a3")  # the spine branches, so it stays
     assert list(kept.parents) == [-1, 0, 1, 1]  # the hand hangs from the spine
 
@@ -74,14 +74,14 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
         loss.backward()
         optimizer.step()
     assert loss.item() < 0.05
-    chosen = selected(model.eval(), curve, cloud)
+    chosen = select_joints(model.eval(), curve, cloud)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
 
 
 def test_at_least_the_two_likeliest_joints_are_kept() -> None:
-    assert list(kept(np.array([0.3, 0.9, 0.02, 0.5]), 0.4)) == [False, True, False, True]
-    assert list(kept(np.array([0.01, 0.04, 0.02, 0.03]), 0.05)) == [False, True, False, True]
+    assert list(keep_mask(np.array([0.3, 0.9, 0.02, 0.5]), 0.4)) == [False, True, False, True]
+    assert list(keep_mask(np.array([0.01, 0.04, 0.02, 0.03]), 0.05)) == [False, True, False, True]
 
 
 def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_path) -> None:
@@ -105,7 +105,7 @@ def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_p
 
 def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
     curve = arm_curve()
-    candidates = pruned(curve, np.array([0, 0, 1, 0, 0, 1], bool))
+    candidates = prune(curve, np.array([0, 0, 1, 0, 0, 1], bool))
     draws = [list(encode(curve, "spatial"))] * 4  # every draw has every joint of the curve skeleton
     chosen = choose(draws, "spatial", np.zeros((8, 6)), curve, candidates)
     assert chosen.names == ("root", "spine", "head", "a3")
@@ -121,7 +121,7 @@ def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place()
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
     cloud, curve, cube = model_inputs(mesh, load_model(skeleton_path("spatial"))[0])
-    kept = selected(load_selector(selector_path()), curve, cloud)
+    kept = select_joints(load_selector(selector_path()), curve, cloud)
     in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
     score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)

@@ -45,7 +45,7 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
     # skeleton, and sampled skeletons are not pruned to it (both tested apart), since this
     # memorized car's wheels are off its curve skeleton.
     monkeypatch.setattr(generate_module, "onto_curve", lambda joints, curve: joints)
-    monkeypatch.setattr(generate_module, "agreed", lambda skeletons, curve: None)
+    monkeypatch.setattr(generate_module, "vote", lambda skeletons, curve: None)
     for draws in (1, 4):  # greedy, and the nearest of sampled skeletons
         skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", draws=draws)
         # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.

@@ -25,12 +25,12 @@ from rigcli.models import skeleton_path
 from rigcli.pipeline import DRAWS
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, prior_input
+from rigcli.skeleton.generate import vote, choose, generate_skeleton, load_model, model_inputs, prior_input
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.train import Example, load_examples, make_batch, settled
-from rigcli.skeleton.tokens import BOS, decode, dequantize, encode, quantize, with_markers
+from rigcli.skeleton.tokens import BINS, BOS, EOS, VOCAB_SIZE, decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
                            fourier_frequencies=4, max_bones=10)
@@ -203,9 +203,9 @@ def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() ->
     mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
     cloud, curve, _ = model_inputs(mesh, model)
     points, prior = torch.tensor(cloud, dtype=torch.float32), prior_input(model, curve)
-    sampled = model.generate(points, prior, count=6, temperature=1.0, top_k=3, generator=torch.Generator().manual_seed(0))
+    sampled = model.generate(points, prior, count=6, temperature=1.0, top_p=0.5, generator=torch.Generator().manual_seed(0))
     assert len({len(tokens) for tokens in sampled}) > 2
-    # Every bin drawn is among the top 3 that a full pass over its own row gives: no row was
+    # Every token drawn is in the nucleus that a full pass over its own row gives: no row was
     # decoded from another's cache after the batch shrank.
     with torch.no_grad():
         shape, encoded = model.condition(points[None], prior[None])
@@ -214,8 +214,13 @@ def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() ->
         with torch.no_grad():
             hidden = model.decode(torch.cat([shape, model.embed(inputs)], dim=1), 0, unplaced=encoded.bones)
             log_probs = model.log_probs(hidden[:, -inputs.shape[1] : -1], 0, encoded, inputs)[0]
-        top3 = log_probs[:, :128].topk(3, dim=-1).indices
-        assert (top3 == torch.tensor(tokens)[:, None]).any(dim=1).all()
+        steps = torch.arange(len(tokens))
+        allowed = (torch.arange(VOCAB_SIZE) < BINS).repeat(len(tokens), 1)
+        allowed[(steps % 6 == 0) & (steps > 0), EOS] = True  # between bones the sequence may end
+        probabilities = log_probs.masked_fill(~allowed, -math.inf).softmax(dim=-1)
+        drawn = probabilities.gather(1, torch.tensor(tokens)[:, None])
+        # What is likelier than a token of the nucleus weighs less than top_p.
+        assert ((probabilities * (probabilities > drawn)).sum(dim=1) < 0.5 + 1e-4).all()
 
 
 def test_the_copy_head_follows_the_coordinates_already_written() -> None:
@@ -250,15 +255,15 @@ def test_several_draws_keep_the_curve_joints_a_quarter_of_them_agree_on() -> Non
     common = joints[[0, 1, 2, 4, 5]] + 0.02  # 4.4 bins from those five, far from the elbow
     draws = [Skeleton(common, [-1, 0, 1, 1, 1], ["a", "b", "c", "d", "e"])] * 4
     draws.append(Skeleton(joints[:4], [-1, 0, 1, 1], ["a", "b", "c", "d"]))  # the elbow, and no hands
-    kept = agreed(draws, curve)
+    kept = vote(draws, curve)
     assert kept.names == ("hips", "spine", "head", "hand_l", "hand_r")  # the elbow has 1 draw of 5
     assert list(kept.parents) == [-1, 0, 1, 1, 1]  # the hand hangs from the spine
     assert np.array_equal(kept.joints, joints[[0, 1, 2, 4, 5]])  # where the curve skeleton has them
-    with_elbow = agreed(draws[3:], curve)  # 1 draw of 2 is a quarter
+    with_elbow = vote(draws[3:], curve)  # 1 draw of 2 is a quarter
     assert with_elbow.names == curve.names
-    nothing = agreed([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])] * 4, curve)  # the root and spine only
+    nothing = vote([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])] * 4, curve)  # the root and spine only
     assert nothing.names == ("hips", "spine")  # the spine branches, so it stays
-    assert agreed([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])], Skeleton(joints[:2], [-1, 0], ["a", "b"])) is None
+    assert vote([Skeleton(joints[:2] + 0.3, [-1, 0], ["a", "b"])], Skeleton(joints[:2], [-1, 0], ["a", "b"])) is None
 
 
 def test_joints_settle_onto_the_nearest_point_of_the_curve_skeletons_bones() -> None:

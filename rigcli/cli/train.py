@@ -14,12 +14,12 @@ import torch
 
 from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
+from rigcli.models import read_checkpoint
 from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
-from rigcli.models import read_checkpoint
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -51,6 +51,12 @@ def training_options(batch_size: int) -> Callable[[Callable], Callable]:
         return command
 
     return decorate
+
+
+def run_folder(default: str, keeps: str) -> Callable[[Callable], Callable]:
+    """The --out option of a trainer whose run folder also keeps `keeps`."""
+    return click.option("--out", type=click.Path(path_type=Path), default=Path(default), show_default=True,
+                        help=f"Run folder: checkpoints, train.log and {keeps}.")
 
 
 @click.group(name="rig-train")
@@ -107,8 +113,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 
 @command.command()
 @training_options(batch_size=8)
-@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/skinning"), show_default=True,
-              help="Run folder: checkpoints, train.log and the cached priors.")
+@run_folder("runs/skinning", "the cached priors")
 @click.option("--width", default=SkinningModelConfig.width, show_default=True)
 @click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
 @click.option("--points", default=SkinningModelConfig.points, show_default=True,
@@ -133,12 +138,11 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
 
 @command.command()
 @training_options(batch_size=32)
-@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/selector"), show_default=True,
-              help="Run folder: checkpoints, train.log and the cached curve skeletons.")
-@click.option("--width", default=SelectorConfig.width, show_default=True)
-@click.option("--layers", default=SelectorConfig.layers, show_default=True)
+@run_folder("runs/selector", "the cached curve skeletons")
 @click.option("--validation-percent", default=20, show_default=True,
               help="Source models held out (with their posed copies) to validate on.")
+@click.option("--width", default=SelectorConfig.width, show_default=True)
+@click.option("--layers", default=SelectorConfig.layers, show_default=True)
 def selector(data: Path, out: Path, device: str, width: int, layers: int, validation_percent: int,
              exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
     """Train the joint selector (which curve joints artists keep, and where); resumes like `skeleton`."""

@@ -8,8 +8,6 @@ import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
-from torch.utils.data import Dataset
-
 from rigcli.errors import InputError
 from rigcli.io.npz import Sample, read_articulation_npz
 
@@ -34,19 +32,3 @@ def is_held_out(uuid: str, percent: int) -> bool:
     source = re.sub(r"_pose\d+$", "", uuid)
     return zlib.crc32(source.encode()) % 100 < percent
 
-
-def load_shards(folder: str | os.PathLike) -> list[Sample]:
-    return list(iter_samples(folder))
-
-
-class RigDataset(Dataset):
-    """All samples of a folder's shards, in memory; item i is a `Sample`."""
-
-    def __init__(self, folder: str | os.PathLike) -> None:
-        self.samples = load_shards(folder)
-
-    def __len__(self) -> int:
-        return len(self.samples)
-
-    def __getitem__(self, index: int) -> Sample:
-        return self.samples[index]

@@ -16,10 +16,10 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.postprocess import postprocess, pruned
+from rigcli.skeleton.postprocess import postprocess, prune
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.prior import onto_curve, prior_bones
-from rigcli.skeleton.select import JointSelector, selected
+from rigcli.skeleton.select import JointSelector, select_joints
 from rigcli.skeleton.tokens import BINS, decode
 
 # Of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9. For the vote
@@ -30,9 +30,9 @@ TEMPERATURE, TOP_P = 1.2, 0.95
 # less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).
 COPY_BOOST = 2.0
 # Of several draws, a curve-skeleton joint stays when a quarter of them put a joint within 6 bins of
-# it (`agreed`). Chosen on the same two sets among 16 settings: reach 4 or 6 bins, a quarter or a half,
+# it (`vote`). Chosen on the same two sets among 16 settings: a radius of 4 or 6 bins, a quarter or a half,
 # 8 or 16 draws, leaves kept or not.
-AGREEMENT_REACH, AGREEMENT_SHARE = 6 / BINS, 0.25
+AGREEMENT_RADIUS, AGREEMENT_SHARE = 6 / BINS, 0.25
 
 
 def load_model(path: str | os.PathLike) -> tuple[SkeletonTransformer, str]:
@@ -64,7 +64,7 @@ def generate_skeleton(
     Raises `RigcliError` when every attempt fails.
     """
     cloud, curve, cube = model_inputs(mesh, model, seed)
-    candidates = curve if selector is None else selected(selector, curve, cloud)
+    candidates = curve if selector is None else select_joints(selector, curve, cloud)
     for attempt in range(attempts):
         sequences = draw(model, cloud, curve, draws, seed + attempt, greedy=draws == 1 and attempt == 0)
         skeleton = choose(sequences, ordering, cloud, curve, candidates)
@@ -101,8 +101,8 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
            candidates: Skeleton | None = None) -> Skeleton | None:
     """One skeleton from the sequences drawn for a mesh, their joints settled onto its curve
     skeleton: with several, the `candidates` joints (the curve skeleton's, or those a selector
-    kept and moved) they agree on (`agreed`); with one, or on a blob's curve skeleton (shorter than
-    the agreement's reach), or where too little is agreed on, the draw whose joints are nearest
+    kept and moved) they agree on (`vote`); with one, or on a blob's curve skeleton (shorter than
+    the agreement's radius), or where too little is vote on, the draw whose joints are nearest
     (Chamfer) the candidates. None when no sequence makes a skeleton."""
     candidates = curve if candidates is None else candidates
     skeletons = []
@@ -114,25 +114,25 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
     if not skeletons:
         return None
     curve_length = np.linalg.norm(np.subtract(*curve.joints[curve.bones.T]), axis=1).sum()
-    if len(skeletons) > 1 and curve_length > AGREEMENT_REACH:  # a blob's is shorter: all of it is near any joint
-        skeleton = agreed(skeletons, candidates)
+    if len(skeletons) > 1 and curve_length > AGREEMENT_RADIUS:  # a blob's is shorter: all of it is near any joint
+        skeleton = vote(skeletons, candidates)
         if skeleton is not None:
             return skeleton
     return min(skeletons, key=lambda skeleton: chamfer(skeleton.joints, candidates.joints))
 
 
-def agreed(skeletons: list[Skeleton], curve: Skeleton, reach: float = AGREEMENT_REACH,
+def vote(skeletons: list[Skeleton], curve: Skeleton, radius: float = AGREEMENT_RADIUS,
            share: float = AGREEMENT_SHARE) -> Skeleton | None:
     """The curve skeleton kept to the joints that at least `share` of the `skeletons` put a joint
-    within `reach` of, and to its root and branch points, which hold the tree together; a dropped
+    within `radius` of, and to its root and branch points, which hold the tree together; a dropped
     joint's children hang from its nearest kept ancestor. None when fewer than two joints stay.
 
     Each draw of the CPU-trained model misses joints the others have or adds some, and keeping one
     draw keeps its mistakes; what a quarter of them agree on is kept. On data/rigged the result
     scores CD-J2J 5.59 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
     """
-    support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < reach for skeleton in skeletons)
-    kept = pruned(curve, support >= share * len(skeletons))
+    support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < radius for skeleton in skeletons)
+    kept = prune(curve, support >= share * len(skeletons))
     return kept if len(kept) >= 2 else None
 
 

@@ -13,18 +13,21 @@ without a position (the prior's bones are a set), and a copy head can point at t
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
 from rigcli.layers import Block, KVCache, ShapeEncoder, fourier_features, fourier_frequencies
+from rigcli.models import ModelConfig
 from rigcli.skeleton.tokens import BINS, BOS, EOS, PAD, TOKENS_PER_BONE, VOCAB_SIZE
 
 
 @dataclass
-class SkeletonModelConfig:
+class SkeletonModelConfig(ModelConfig):
+    """The skeleton transformer's sizes, and the optional grounding and guidance."""
+
     width: int = 256
     heads: int = 8
     shape_tokens: int = 64
@@ -32,7 +35,6 @@ class SkeletonModelConfig:
     decoder_layers: int = 6
     fourier_frequencies: int = 8
     max_bones: int = 100
-    points: int = 4096  # surface points the encoder reads, in training and at inference
     # Grounding (off in the first shipped models): shape tokens anchored at surface points, and
     # each bin token's embedding told its coordinate, so neighbouring bins start out alike.
     grounded: bool = False
@@ -43,9 +45,6 @@ class SkeletonModelConfig:
     def max_sequence(self) -> int:
         """Shape tokens, <bos>, 6 tokens per bone and <eos>."""
         return self.shape_tokens + 2 + TOKENS_PER_BONE * self.max_bones
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class SkeletonTransformer(nn.Module):
@@ -128,7 +127,6 @@ class SkeletonTransformer(nn.Module):
         prior: torch.Tensor | None = None,
         count: int = 1,
         temperature: float = 0.0,
-        top_k: int = 0,
         top_p: float = 1.0,
         generator: torch.Generator | None = None,
         copy_boost: float = 0.0,
@@ -157,7 +155,7 @@ class SkeletonTransformer(nn.Module):
         for step in range(TOKENS_PER_BONE * self.config.max_bones):
             log_probs = self.log_probs(hidden[:, -1:], step, encoded, inputs, copy_boost)[:, -1]
             masked = between_bones if step % TOKENS_PER_BONE == 0 and step > 0 else within_bone
-            tokens = pick(log_probs.masked_fill(masked, -math.inf), temperature, top_k, top_p, generator)
+            tokens = pick(log_probs.masked_fill(masked, -math.inf), temperature, top_p, generator)
             ended = tokens == EOS
             if ended.any():  # drop the ended rows: the batch waits on its longest draw, often alone
                 for row, sequence in zip(rows[ended].tolist(), inputs[ended]):
@@ -198,11 +196,11 @@ class CopyHead(nn.Module):
     learned part only has to pick the end for a joint's first coordinate.
     """
 
-    def __init__(self, width: int, frequencies: int, spread: int = 2, reach: int = 4) -> None:
+    def __init__(self, width: int, frequencies: int, spread: int = 2, tolerance: int = 4) -> None:
         """`spread`: the standard deviation, in bins, of the bump put around each end's coordinate;
-        `reach`: that of the Gaussian match between an end and the joint's coordinates written so far."""
+        `tolerance`: that of the Gaussian match between an end and the joint's coordinates written so far."""
         super().__init__()
-        self.reach = reach
+        self.tolerance = tolerance
         self.query = nn.Linear(width, width)
         self.key = nn.Linear(width + 6 * frequencies, width)
         self.gate = nn.Linear(width, 1)
@@ -230,7 +228,7 @@ class CopyHead(nn.Module):
             written = axes > axis
             index = torch.where(written, steps - axes + axis + 1, 0).expand(len(inputs), -1)
             offset = inputs.gather(1, index)[..., None] - prior.bins[:, None, :, axis]  # (B,T,2K), in bins
-            match = match - written[:, None] * 0.5 * (offset / self.reach) ** 2
+            match = match - written[:, None] * 0.5 * (offset / self.tolerance) ** 2
         attention = torch.softmax(match, dim=-1)
         bins = prior.bins.permute(0, 2, 1)[:, axes]  # (B,T,2K): each end's bin on each step's axis
         copied = torch.zeros(*hidden.shape[:2], BINS, device=hidden.device).scatter_add_(2, bins, attention.float())
@@ -242,16 +240,12 @@ class CopyHead(nn.Module):
         return torch.cat([mixed_bins, generated[..., BINS:]], dim=-1)
 
 
-def pick(logits: torch.Tensor, temperature: float, top_k: int, top_p: float,
-         generator: torch.Generator | None) -> torch.Tensor:
+def pick(logits: torch.Tensor, temperature: float, top_p: float, generator: torch.Generator | None) -> torch.Tensor:
     """The next token of each row of `logits` `(R,VOCAB)`: argmax, or a sample from the
-    temperature-scaled top-k / nucleus."""
+    temperature-scaled nucleus."""
     if temperature <= 0:
         return logits.argmax(dim=-1)
     logits = logits / temperature
-    if top_k > 0:
-        threshold = torch.topk(logits, min(top_k, logits.shape[-1]), dim=-1).values[:, -1:]
-        logits = logits.masked_fill(logits < threshold, -math.inf)
     if top_p < 1.0:
         ordered, index = torch.sort(logits, descending=True, dim=-1)
         probabilities = torch.softmax(ordered, dim=-1)

@@ -23,9 +23,9 @@ ARM = {-1: "Shoulder", 0: "Arm", 1: "ForeArm", 2: "Hand"}
 LEG = {0: "UpLeg", 1: "Leg", 2: "Foot", 3: "ToeBase"}
 SIDES = {"Left": 1.0, "Right": -1.0}  # the sign of x on that side of the character
 
-MIN_REACH = 0.2  # of the skeleton's height: how far the legs reach down and the head rises above the hips
-MIN_ARM_REACH = 0.1  # of the height: how far each arm reaches out sideways from the hips
-MIRROR = 2.0  # the most one side's reach may exceed the other's
+MIN_EXTENT = 0.2  # of the skeleton's height: how far the legs reach down and the head rises above the hips
+MIN_ARM_EXTENT = 0.1  # of the height: how far each arm reaches out sideways from the hips
+MIRROR = 2.0  # the most one side's extent may exceed the other's
 HEAD_TOP = 1.5  # how much longer than any neck bone a bone up to the top of the head is
 
 
@@ -72,7 +72,7 @@ def roles_below_hips(
     leg_branches = {int(c): subtree(children, int(c)) for c in children[hips] if c != spine[1]}
     legs = one_each_side(leg_branches, sideways, lambda tree, _: -joints[tree, 1].min())
     if legs is None or not balanced(
-        [centre[1] - joints[leg_branches[c], 1].min() for c in legs.values()], MIN_REACH * height
+        [centre[1] - joints[leg_branches[c], 1].min() for c in legs.values()], MIN_EXTENT * height
     ):
         return None
 
@@ -82,15 +82,15 @@ def roles_below_hips(
     level = {int(c): i for i, joint in enumerate(spine[1:-1], 1) for c in children[joint] if c not in spine}
     arm_branches = {c: subtree(children, c) for c in level}
 
-    def reach(tree: list[int], sign: float) -> float:
+    def extent(tree: list[int], sign: float) -> float:
         return float((sign * sideways[tree]).max())
 
     def arm_key(tree: list[int], sign: float) -> tuple[bool, int, float]:
-        return reach(tree, sign) >= MIN_ARM_REACH * height, -level[tree[0]], float(joints[tree, 2].mean())
+        return extent(tree, sign) >= MIN_ARM_EXTENT * height, -level[tree[0]], float(joints[tree, 2].mean())
 
     arms = one_each_side(arm_branches, sideways, arm_key)
     if arms is None or not balanced(
-        [reach(arm_branches[c], SIDES[side]) for side, c in arms.items()], MIN_ARM_REACH * height
+        [extent(arm_branches[c], SIDES[side]) for side, c in arms.items()], MIN_ARM_EXTENT * height
     ):
         return None
 
@@ -117,7 +117,7 @@ def spine_path(
     leaves = [j for j in subtree(children, hips)[1:] if len(children[j]) == 0]
     top = max(leaves, key=lambda j: joints[j, 1] - abs(joints[j, 0] - centre[0]))
     rise = joints[top, 1] - centre[1]
-    if rise < MIN_REACH * height or rise < np.linalg.norm((joints[top] - centre)[[0, 2]]):
+    if rise < MIN_EXTENT * height or rise < np.linalg.norm((joints[top] - centre)[[0, 2]]):
         return None
     path = [top]
     while path[-1] != hips:
@@ -139,9 +139,9 @@ def one_each_side(
     return chosen
 
 
-def balanced(reaches: list[float], least: float) -> bool:
+def balanced(extents: list[float], least: float) -> bool:
     """Both sides reach at least `least`, and neither more than `MIRROR` times the other."""
-    return min(reaches) >= least and max(reaches) <= MIRROR * min(reaches)
+    return min(extents) >= least and max(extents) <= MIRROR * min(extents)
 
 
 def neck_joints(joints: np.ndarray, children: list[np.ndarray], first: int) -> list[int]:

@@ -73,7 +73,7 @@ def spanning_tree(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
     return np.stack([tree.row, tree.col], axis=1).reshape(-1, 2)
 
 
-def pruned(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
+def prune(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
     """The skeleton kept to the joints `keep` `(J,)` marks, its root and its branch points, which
     hold the tree together; a dropped joint's children hang from its nearest kept ancestor."""
     degree = np.bincount(skeleton.bones.ravel(), minlength=len(skeleton))

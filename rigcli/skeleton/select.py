@@ -13,7 +13,7 @@ a tip's very end or a junction's centre; artists put them an elbow's width off t
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +24,9 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from rigcli.layers import Block, fourier_features, fourier_frequencies
-from rigcli.models import read_checkpoint, selector_path
+from rigcli.models import ModelConfig, read_checkpoint, selector_path
 from rigcli.rig import Skeleton
-from rigcli.skeleton.postprocess import pruned
+from rigcli.skeleton.postprocess import prune
 
 # Neighbours of a joint among the surface points whose distances say how thick the body is there.
 NEIGHBOURS = (1, 8, 32)
@@ -37,22 +37,15 @@ PATCH = 32
 
 
 @dataclass
-class SelectorConfig:
-    width: int = 128
-    heads: int = 4
+class SelectorConfig(ModelConfig):
     layers: int = 4
     frequencies: int = 8
-    # The surface points the features are measured on: their spacing sets the neighbours' distances.
-    points: int = 4096
     # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins),
     # and is moved at most this far along each axis.
     reach: float = 0.0625
     # Joints whose probability is above this are kept; `rig-train export --threshold` sets the
     # one chosen on held-out artist rigs once a model is trained.
     threshold: float = 0.2
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class JointSelector(nn.Module):
@@ -125,7 +118,7 @@ def joint_patches(joints: np.ndarray, cloud: np.ndarray) -> np.ndarray:
     return patches.reshape(len(joints), -1).astype(np.float32)
 
 
-def padded(arrays: list[list[np.ndarray]]) -> tuple[torch.Tensor, ...]:
+def pad(arrays: list[list[np.ndarray]]) -> tuple[torch.Tensor, ...]:
     """`(*arrays (B,J,C), mask (B,J))`: each list of per-curve arrays `(J,C)` (positions about the
     cloud's centroid, `joint_patches`, `joint_features`, ...) padded to the longest curve."""
     sizes = [len(array) for array in arrays[0]]
@@ -143,11 +136,11 @@ def predict(model: JointSelector, positions: np.ndarray, patches: np.ndarray,
             features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`(J,)` how likely the model thinks each joint of one curve is to be kept, and `(J,3)` how it
     would move each, from the joints' positions about the cloud's centroid, patches and features."""
-    logits, moves = model(*padded([[positions], [patches], [features]]))
+    logits, moves = model(*pad([[positions], [patches], [features]]))
     return torch.sigmoid(logits)[0].numpy(), moves[0].double().numpy()
 
 
-def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:
+def keep_mask(probabilities: np.ndarray, threshold: float) -> np.ndarray:
     """`(J,)` True for the joints whose keep probability is above `threshold`, and at least the two
     likeliest: a blob's one kept joint would leave no bone to skin it with."""
     keep = probabilities > threshold
@@ -156,20 +149,20 @@ def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:
     return keep
 
 
-def moved_and_kept(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, threshold: float) -> Skeleton:
-    """The curve skeleton, each joint moved, kept to the joints `kept` keeps, its root and its branch
+def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, threshold: float) -> Skeleton:
+    """The curve skeleton, each joint moved, kept to the joints `keep_mask` marks, its root and its branch
     points."""
-    return pruned(Skeleton(curve.joints + moves, curve.parents, curve.names), kept(probabilities, threshold))
+    return prune(Skeleton(curve.joints + moves, curve.parents, curve.names), keep_mask(probabilities, threshold))
 
 
-def selected(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
+def select_joints(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
     """The curve skeleton as the model keeps and moves it. A cloud `(N,6)` with more points than the
     model was trained on is subsampled to that many."""
     if len(cloud) > model.config.points:
         cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
     positions = curve.joints - cloud[:, :3].mean(axis=0)
     probabilities, moves = predict(model, positions, joint_patches(curve.joints, cloud), joint_features(curve, cloud))
-    return moved_and_kept(curve, probabilities, moves, model.config.threshold)
+    return move_and_keep(curve, probabilities, moves, model.config.threshold)
 
 
 def load_selector(path: str | os.PathLike) -> JointSelector:

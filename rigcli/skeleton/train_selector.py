@@ -25,8 +25,8 @@ from rigcli.eval.skeleton import chamfer
 from rigcli.rig import Skeleton, default_names
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, moved_and_kept,
-                                   padded, predict)
+from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, move_and_keep,
+                                   pad, predict)
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -93,7 +93,7 @@ def make_batch(examples: list[CurveExample]):
         chosen = [examples[i] for i in rng.integers(0, len(examples), size=size)]
         turns = [turn_about_vertical(angle) for angle in rng.uniform(-180, 180, size)]
         turned = lambda vectors, turn: (vectors.reshape(len(vectors), -1, 3) @ turn.T).reshape(len(vectors), -1)
-        return padded([[turned(e.curve.joints - e.centre, t) for e, t in zip(chosen, turns)],
+        return pad([[turned(e.curve.joints - e.centre, t) for e, t in zip(chosen, turns)],
                        [turned(e.patches, t) for e, t in zip(chosen, turns)],
                        [e.features for e in chosen],
                        [turned(e.ways, t) for e, t in zip(chosen, turns)]])
@@ -126,7 +126,7 @@ def validation(examples: list[CurveExample], config: SelectorConfig):
         for example in examples:
             predicted = predict(model, example.curve.joints - example.centre, example.patches, example.features)
             try:
-                pruned_curve = moved_and_kept(example.curve, *predicted, config.threshold)
+                pruned_curve = move_and_keep(example.curve, *predicted, config.threshold)
             except SkeletonError:
                 continue
             selected.append(100 * chamfer(pruned_curve.joints, example.truth))

@@ -19,19 +19,20 @@ residual to the geodesic prior, in the [-1, 1] range the diffusion runs in.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
 
 from rigcli.layers import AdaptiveBlock, Block, ShapeEncoder, fourier_features, fourier_frequencies
+from rigcli.models import ModelConfig
 from rigcli.skinning.parts import PART_FEATURES
 
 
 @dataclass
-class SkinningModelConfig:
-    width: int = 128
-    heads: int = 4
+class SkinningModelConfig(ModelConfig):
+    """The skinning denoiser's sizes."""
+
     latents: int = 64
     stages: int = 2  # subsets of the context points, read one per cross-attention stage
     blocks_per_stage: int = 2
@@ -41,9 +42,6 @@ class SkinningModelConfig:
     max_joints: int = 64
     points: int = 2048  # context points carrying the noised function, in training and at inference
     neighbours: int = 8  # context points whose noised values each query reads directly
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class SkinningDenoiser(nn.Module):

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 import numpy as np
 from skimage.measure import marching_cubes
 
-from rigcli.rig import Skeleton
 
 # Far-outside value for grid points no shape reaches (finite, so smooth_min stays exact).
 FAR = 1e3
@@ -126,14 +125,6 @@ def smooth_min(a: np.ndarray, b: np.ndarray, blend: float) -> np.ndarray:
     """Polynomial smooth minimum: the union of two distance fields, rounded within `blend`."""
     h = np.clip(0.5 + 0.5 * (b - a) / blend, 0.0, 1.0)
     return b * (1 - h) + a * h - blend * h * (1 - h)
-
-
-def bone_capsules(skeleton: Skeleton, radii: np.ndarray) -> list[Capsule]:
-    """One capsule per bone, owned by its parent joint, from the radius at each end's joint `(J,)`."""
-    return [
-        Capsule(int(p), skeleton.joints[p], skeleton.joints[c], float(radii[p]), float(radii[c]))
-        for p, c in skeleton.bones
-    ]
 
 
 def body_mesh(shapes: list[Shape], voxel: float, blend: float) -> tuple[np.ndarray, np.ndarray]:
