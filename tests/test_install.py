@@ -31,7 +31,8 @@ def test_an_installed_rig_finds_the_models_it_installed(tmp_path: Path) -> None:
     # the new one's path, after its own (where rigcli goes); the .pth files there, such as an
     # editable rigcli's, are not read.
     site = Path(run(python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])", cwd=tmp_path).stdout.strip())
-    (site / "dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    ours = dict.fromkeys(sysconfig.get_paths()[key] for key in ("purelib", "platlib"))
+    (site / "dependencies.pth").write_text("".join(f"{folder}\n" for folder in ours))
     install = run(python, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index", clone, cwd=tmp_path)
     assert install.returncode == 0, install.stderr
     shutil.copy(clone / "examples" / "mannequin.obj", tmp_path / "mannequin.obj")

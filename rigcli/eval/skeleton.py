@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigcli.geometry import bone_segments, chamfer, nearest_on_segments, point_segment_distances, points_along
+from rigcli.geometry import bone_segments, chamfer, point_segment_distances, points_along
+from rigcli.geometry import nearest_on_segments  # noqa: F401  (skeleton/train.py imports it from here)
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 
