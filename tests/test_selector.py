@@ -12,10 +12,10 @@ from rigcli.cli.train import command as train_command
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.models import selector_path, skeleton_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.models import selector_path, skeleton_path
 from rigcli.skeleton.generate import choose, load_model, model_inputs
 from rigcli.skeleton.postprocess import prune
 from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, keep_mask,

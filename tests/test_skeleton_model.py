@@ -16,7 +16,8 @@ from conftest import TRAIN, requires_shared
 from rigcli.data.build import unit_cube_sample
 from rigcli.data.dataset import is_held_out
 from rigcli.data.synth.generate import generate
-from rigcli.eval.skeleton import bone_segments, cd_j2j, point_segment_distances, skeleton_metrics
+from rigcli.eval.skeleton import cd_j2j, skeleton_metrics
+from rigcli.geometry import bone_segments, point_segment_distances
 from rigcli.io.mesh import load_mesh
 from rigcli.io.npz import write_articulation_npz
 from rigcli.io.rignet import read_rignet
@@ -25,7 +26,7 @@ from rigcli.models import skeleton_path
 from rigcli.pipeline import DRAWS
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import vote, choose, generate_skeleton, load_model, model_inputs, prior_input
+from rigcli.skeleton.generate import choose, generate_skeleton, load_model, model_inputs, prior_input, vote
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones

@@ -102,7 +102,7 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
     """One skeleton from the sequences drawn for a mesh, their joints settled onto its curve
     skeleton: with several, the `candidates` joints (the curve skeleton's, or those a selector
     kept and moved) they agree on (`vote`); with one, or on a blob's curve skeleton (shorter than
-    the agreement's radius), or where too little is vote on, the draw whose joints are nearest
+    the agreement's radius), or where too little is agreed on, the draw whose joints are nearest
     (Chamfer) the candidates. None when no sequence makes a skeleton."""
     candidates = curve if candidates is None else candidates
     skeletons = []
@@ -122,7 +122,7 @@ def choose(sequences: list[list[int]], ordering: str, cloud: np.ndarray, curve: 
 
 
 def vote(skeletons: list[Skeleton], curve: Skeleton, radius: float = AGREEMENT_RADIUS,
-           share: float = AGREEMENT_SHARE) -> Skeleton | None:
+         share: float = AGREEMENT_SHARE) -> Skeleton | None:
     """The curve skeleton kept to the joints that at least `share` of the `skeletons` put a joint
     within `radius` of, and to its root and branch points, which hold the tree together; a dropped
     joint's children hang from its nearest kept ancestor. None when fewer than two joints stay.
