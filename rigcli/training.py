@@ -53,6 +53,16 @@ def learning_rate(step: int, config: TrainConfig) -> float:
     )
 
 
+def rank_device(device: str) -> str:
+    """The device this process trains on: under `torchrun` a CUDA device becomes this rank's own
+    GPU (`LOCAL_RANK`), bound before the process group starts so NCCL uses it too."""
+    if torch.device(device).type != "cuda" or "LOCAL_RANK" not in os.environ:
+        return device
+    device = f"cuda:{int(os.environ['LOCAL_RANK'])}"
+    torch.cuda.set_device(device)
+    return device
+
+
 def distributed_rank() -> tuple[int, int]:
     """(rank, world size), joining the process group when `torchrun` started us."""
     if "WORLD_SIZE" not in os.environ or int(os.environ["WORLD_SIZE"]) == 1:
@@ -114,6 +124,7 @@ def log_file(path: Path) -> Iterator[None]:
 
 def train_steps(model, model_config, batch, validate, config, out, device, objective) -> Path:
     """The loop itself; see `train`."""
+    device = rank_device(device)
     rank, world = distributed_rank()
     model.to(device)
     optimizer = torch.optim.AdamW(
@@ -127,7 +138,8 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
         optimizer.load_state_dict(state["optimizer"])
         start = state["step"]
         log.info("resumed from %s at step %d", last, start)
-    wrapped = DistributedDataParallel(model) if world > 1 else model
+    on_gpu = torch.device(device).type == "cuda"
+    wrapped = DistributedDataParallel(model, device_ids=[device] if on_gpu else None) if world > 1 else model
     bf16 = native_bf16(device) if config.bf16 is None else config.bf16
     log.info("bf16 autocast %s", "on" if bf16 else "off")
     autocast = torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16, enabled=bf16)

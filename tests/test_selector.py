@@ -20,7 +20,7 @@ from rigcli.skeleton.postprocess import pruned
 from rigcli.skeleton.select import (WEIGHTS, JointSelector, SelectorConfig, joint_features, joint_patches, kept,
                                    load_selector, selected)
 from rigcli.skeleton.tokens import encode
-from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss
+from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
 
 def arm_curve() -> Skeleton:
@@ -125,3 +125,18 @@ def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place()
     score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)
     assert score(kept) < 0.7 * score(curve)
+
+
+def test_validation_selects_at_the_models_own_threshold() -> None:
+    curve = arm_curve()
+    cloud = np.concatenate([np.column_stack([curve.joints + [0, 0.05, 0], np.tile([0, 1, 0], (6, 1))])] * 32)
+    example = CurveExample(curve, cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud),
+                           joint_features(curve, cloud), np.zeros((6, 3)), curve.joints, "arm")
+    torch.manual_seed(0)
+    model = JointSelector(SelectorConfig(width=32, heads=2, layers=1)).eval()
+    assert SelectorConfig().threshold == 0.05  # the threshold that ships is the one training validates at
+    counts = []
+    for threshold in (0.001, 0.999):  # every joint is kept, then the two likeliest and what pruning keeps
+        model.config.threshold = threshold
+        counts.append(validation([example])(model)["joints"])
+    assert counts[0] == 6 and counts[1] < 6

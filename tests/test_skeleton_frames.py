@@ -53,19 +53,17 @@ def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
         assert len(skeleton) == len(rig.skeleton)
 
 
-def test_augmentation_turns_points_and_joints_together_within_the_bound() -> None:
+def test_augmentation_turns_points_and_joints_together() -> None:
     rng = np.random.default_rng(3)
     points = np.hstack([rng.uniform(-0.5, 0.5, (200, 3)), np.tile([1.0, 0.0, 0.0], (200, 1))])
     joints = rng.uniform(-0.4, 0.4, (6, 3))
-    for max_turn in (0.0, 15.0, 180.0):
-        turns = []
-        for seed in range(50):
-            moved, moved_joints = augment(points, joints, np.random.default_rng(seed), max_turn)
-            turns.append(np.degrees(np.arctan2(moved[0, 4], moved[0, 3])))  # the normals carry the turn alone
-            # One similarity moves points and joints: fitted on the turned points, it maps the turned joints.
-            rotation = turn_about_vertical(turns[-1])
-            fit = np.linalg.lstsq(np.c_[points[:, :3] @ rotation.T, np.ones(200)], moved[:, :3], rcond=None)[0]
-            np.testing.assert_allclose(fit[:3], fit[0, 0] * np.eye(3), atol=1e-9)
-            np.testing.assert_allclose(np.c_[joints @ rotation.T, np.ones(6)] @ fit, moved_joints, atol=1e-9)
-        assert np.abs(turns).max() <= max_turn + 1e-9
-        assert max_turn == 0 or np.abs(turns).max() > 0.5 * max_turn
+    turns = []
+    for seed in range(50):
+        moved, moved_joints = augment(points, joints, np.random.default_rng(seed))
+        turns.append(np.degrees(np.arctan2(moved[0, 4], moved[0, 3])))  # the normals carry the turn alone
+        # One similarity moves points and joints: fitted on the turned points, it maps the turned joints.
+        rotation = turn_about_vertical(turns[-1])
+        fit = np.linalg.lstsq(np.c_[points[:, :3] @ rotation.T, np.ones(200)], moved[:, :3], rcond=None)[0]
+        np.testing.assert_allclose(fit[:3], fit[0, 0] * np.eye(3), atol=1e-9)
+        np.testing.assert_allclose(np.c_[joints @ rotation.T, np.ones(6)] @ fit, moved_joints, atol=1e-9)
+    assert np.abs(turns).max() > 90  # any turn about the vertical, not a narrow band

@@ -28,7 +28,7 @@ from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_mod
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
-from rigcli.skeleton.train import Example, load_examples, make_batch, settled
+from rigcli.skeleton.train import Example, load_examples, make_batch, validation
 from rigcli.skeleton.tokens import BOS, decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
@@ -157,16 +157,16 @@ def test_a_training_batch_moves_the_prior_with_the_shape() -> None:
     assert not torch.allclose(prior[0], prior[1])  # and the augmentation did move it
 
 
-def test_settled_targets_lie_on_the_priors_bones() -> None:
+def test_validation_scores_every_held_out_sample_once() -> None:
+    rng = np.random.default_rng(0)
+    cloud = np.hstack([rng.uniform(-0.5, 0.5, (200, 3)), np.tile([0.0, 1.0, 0.0], (200, 1))])
     skeleton = five_joints()
-    curve = Skeleton(skeleton.joints + [0.03, 0.0, 0.02], skeleton.parents, skeleton.names)  # beside the artist's
-    cloud = np.hstack([np.random.default_rng(0).uniform(-0.5, 0.5, (200, 3)), np.tile([0.0, 1.0, 0.0], (200, 1))])
-    example = settled(Example(cloud, skeleton, "five", prior_bones(curve, 4)))
-    assert example.uuid == "five" and len(example.skeleton) == 5
-    _, tokens, prior = make_batch([example], "spatial", 64, augmented=True)(torch.Generator().manual_seed(1), 3)
-    for row, bones in zip(tokens, prior):
-        joints, _ = decode([int(t) for t in row[1:] if t < 128])
-        assert point_segment_distances(joints, bones.reshape(-1, 2, 3).numpy()).max() < 0.5 * np.sqrt(3) / 128 + 1e-6
+    samples = [Example(cloud, Skeleton(skeleton.joints * (1 - 0.1 * i), skeleton.parents, skeleton.names), f"s{i}")
+               for i in range(6)]
+    torch.manual_seed(0)
+    model = SkeletonTransformer(TINY).eval()
+    loss = lambda chosen: validation(chosen, "spatial", 64, generated=0)(model)["loss"]
+    assert loss(samples) == pytest.approx(np.mean([loss([sample]) for sample in samples]), rel=1e-6)
 
 
 def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:

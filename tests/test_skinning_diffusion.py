@@ -102,7 +102,7 @@ def test_tiny_model_overfits_one_rig() -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    scores = validation([example], schedule, TINY, queries=1024)(model.eval())
+    scores = validation([example], TINY, queries=1024)(model.eval())
     assert scores["l1"] < 0.85 * scores["prior_l1"], scores
 
 
@@ -189,3 +189,15 @@ def test_part_features_reach_the_output_but_not_before_training() -> None:
     torch.testing.assert_close(outputs(fresh, 1.0), outputs(fresh, 0.1))
     trained = scrambled(TINY)
     assert (outputs(trained, 1.0) - outputs(trained, 0.1)).abs().max() > 1e-3
+
+
+def test_the_schedule_travels_with_the_checkpoint_and_old_files_get_the_default(tmp_path: Path) -> None:
+    model = SkinningDenoiser(TINY, DDPMSchedule(steps=200, beta_end=0.03))
+    config = {"kind": "skinning", **TINY.to_dict()}
+    torch.save({"model": model.state_dict(), "model_config": {**config, "schedule": model.schedule.to_dict()}},
+               tmp_path / "new.pt")
+    torch.save({"model": model.state_dict(), "model_config": config}, tmp_path / "old.pt")
+    loaded = load_denoiser(tmp_path / "new.pt").schedule
+    assert loaded.to_dict() == {"steps": 200, "beta_start": 1e-4, "beta_end": 0.03}
+    assert torch.equal(loaded.alphas_cumprod, model.schedule.alphas_cumprod)
+    assert load_denoiser(tmp_path / "old.pt").schedule.to_dict() == DDPMSchedule().to_dict()

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from rigcli.errors import RigcliError
-from rigcli.training import TrainConfig, learning_rate, read_checkpoint, train
+from rigcli.training import TrainConfig, learning_rate, rank_device, read_checkpoint, train
 
 
 class Regression(torch.nn.Module):
@@ -108,3 +108,13 @@ def test_a_checkpoint_of_another_kind_is_refused_in_one_line(tmp_path: Path) -> 
     assert config == {} and torch.equal(weights["linear.weight"], trained.linear.weight)
     with pytest.raises(RigcliError, match="is a test checkpoint, not a skeleton one"):
         read_checkpoint(tmp_path / "run" / "last.pt", "skeleton")
+
+
+def test_each_torchrun_rank_binds_its_own_gpu(monkeypatch) -> None:
+    bound = []
+    monkeypatch.setattr(torch.cuda, "set_device", bound.append)
+    monkeypatch.setenv("LOCAL_RANK", "3")
+    assert rank_device("cuda") == "cuda:3" and bound == ["cuda:3"]
+    assert rank_device("cpu") == "cpu" and bound == ["cuda:3"]
+    monkeypatch.delenv("LOCAL_RANK")
+    assert rank_device("cuda:1") == "cuda:1"

@@ -68,20 +68,15 @@ def command() -> None:
 @click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
 @click.option("--points", default=SkeletonModelConfig.points, show_default=True,
               help="Surface points the encoder reads (in training and at inference).")
-@click.option("--max-turn", default=180.0, show_default=True,
-              help="Augmentation: turn each sample about the vertical by up to this many degrees either way.")
 @click.option("--grounded", is_flag=True,
               help="Anchor shape tokens at surface points and embed bins by their coordinate "
                    "(added to an --init model that lacks them).")
 @click.option("--prior-bones", type=click.IntRange(min=0),
               help="Guide the model with this many bones of the curve skeleton beside the points "
                    "(added to an --init model that lacks them) [default: 0, or the --init model's].")
-@click.option("--settle-targets", is_flag=True,
-              help="Train on the artists' joints settled onto the prior's bones, as rig settles the "
-                   "joints it generates (needs a guided model; validation scores the joints as given).")
 def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
              decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, max_turn: float, grounded: bool, prior_bones: int | None, settle_targets: bool,
+             init: Path | None, grounded: bool, prior_bones: int | None,
              **train_options) -> None:
     """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
@@ -101,7 +96,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
                                            grounded=grounded, prior_bones=prior_bones or 0)
     out = out or Path("runs") / f"skeleton_{ordering}"
     train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
-                   exclude=exclude_prefix, init=init, max_turn=max_turn, settle_targets=settle_targets)
+                   exclude=exclude_prefix, init=init)
 
 
 @command.command()
@@ -123,7 +118,9 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
     from rigcli.skinning.train import train_skinning
 
     if init is not None:
-        model_config = SkinningModelConfig(**read_checkpoint(init, "skinning")[1])
+        sizes = read_checkpoint(init, "skinning")[1]
+        sizes.pop("schedule", None)  # the trainer saves the schedule it trains on
+        model_config = SkinningModelConfig(**sizes)
     else:
         model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
     train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,

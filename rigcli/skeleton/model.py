@@ -150,7 +150,7 @@ class SkeletonTransformer(nn.Module):
         hidden = self.decode(torch.cat([shape, self.embed(inputs)], dim=1), 0, caches,
                              None if encoded is None else encoded.bones)
         sequences: list[list[int]] = [[] for _ in range(count)]
-        rows = torch.arange(count)  # the draws still being decoded
+        rows = torch.arange(count, device=points.device)  # the draws still being decoded
         within_bone = torch.arange(VOCAB_SIZE, device=points.device) >= BINS  # masked: only bins
         between_bones = within_bone.clone()
         between_bones[EOS] = False

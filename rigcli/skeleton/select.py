@@ -48,9 +48,9 @@ class SelectorConfig:
     # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins),
     # and is moved at most this far along each axis.
     reach: float = 0.0625
-    # Joints whose probability is above this are kept; `rig-train export --threshold` sets the
-    # one chosen on held-out artist rigs once a model is trained.
-    threshold: float = 0.2
+    # Joints whose probability is above this are kept: the one that ships, so training validates
+    # with it; `rig-train export --threshold` sets another chosen on held-out artist rigs.
+    threshold: float = 0.05
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -144,8 +144,9 @@ def predict(model: JointSelector, positions: np.ndarray, patches: np.ndarray,
             features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`(J,)` how likely the model thinks each joint of one curve is to be kept, and `(J,3)` how it
     would move each, from the joints' positions about the cloud's centroid, patches and features."""
-    logits, moves = model(*padded([[positions], [patches], [features]]))
-    return torch.sigmoid(logits)[0].numpy(), moves[0].double().numpy()
+    device = next(model.parameters()).device
+    logits, moves = model(*(t.to(device) for t in padded([[positions], [patches], [features]])))
+    return torch.sigmoid(logits)[0].cpu().numpy(), moves[0].double().cpu().numpy()
 
 
 def kept(probabilities: np.ndarray, threshold: float) -> np.ndarray:

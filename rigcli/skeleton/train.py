@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import zlib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 
 from rigcli.data.dataset import is_held_out, iter_samples
-from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j, nearest_on_segments
+from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j
 from rigcli.errors import SkeletonError
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
@@ -72,22 +73,10 @@ def load_examples(data: Path, max_bones: int, exclude: tuple[str, ...], prior_bo
     return [Example(e.points, e.skeleton, e.uuid, priors[e.uuid]) for e in examples]
 
 
-def settled(example: Example) -> Example:
-    """The example with its joints moved onto the nearest of its prior's bones, as `rig` settles the
-    joints it generates (`rigcli.skeleton.prior.onto_curve`; `rig` uses every bone of the curve
-    skeleton, the prior only its longest): what is left to learn is where along the curve skeleton
-    joints go, not how far off it an artist put them (about 5 bins on average)."""
-    segments = example.prior.reshape(-1, 2, 3)
-    skeleton = example.skeleton
-    joints = nearest_on_segments(skeleton.joints, segments)[0]
-    return Example(example.points, Skeleton(joints, skeleton.parents, skeleton.names), example.uuid, example.prior)
-
-
-def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
-            max_turn: float = 180.0) -> tuple[np.ndarray, np.ndarray]:
-    """Turn about the vertical (z) by up to `max_turn` degrees either way, refit to the unit cube,
-    then shrink and shift inside it. `joints` `(..., 3)` are any points that move with the shape."""
-    turn = turn_about_vertical(rng.uniform(-max_turn, max_turn))
+def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Turn about the vertical (z) at random, refit to the unit cube, then shrink and shift inside
+    it. `joints` `(..., 3)` are any points that move with the shape."""
+    turn = turn_about_vertical(rng.uniform(-180, 180))
     xyz, normals, joints = points[:, :3] @ turn.T, points[:, 3:] @ turn.T, joints @ turn.T
     low, high = xyz.min(axis=0), xyz.max(axis=0)
     scale = rng.uniform(0.8, 1.0) / (high - low).max()
@@ -96,42 +85,53 @@ def augment(points: np.ndarray, joints: np.ndarray, rng: np.random.Generator,
     return np.concatenate([(xyz - center) * scale + shift, normals], axis=1), (joints - center) * scale + shift
 
 
-def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool, max_turn: float = 180.0):
+def make_batch(samples: list[Example], ordering: str, point_count: int, augmented: bool):
     """A function drawing `(points (B,P,6), tokens (B,T))` batches from a torch generator, and
     `prior (B,prior_bones,6)` after them when the examples have priors."""
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         rng = np.random.default_rng(int(torch.randint(2**62, (1,), generator=generator)))
-        points, sequences, priors = [], [], []
-        for index in rng.integers(0, len(samples), size=size):
-            cloud, skeleton, prior = paper_frame(samples[index])
-            cloud = cloud[rng.choice(len(cloud), size=point_count, replace=False)]
-            # The joints, then the prior's bone ends: they move with the cloud.
-            moving = skeleton.joints if prior is None else np.vstack([skeleton.joints, prior.reshape(-1, 3)])
-            if augmented:
-                cloud, moving = augment(cloud, moving, rng, max_turn)
-            points.append(cloud)
-            joints = moving[: len(skeleton)]
-            sequences.append(with_markers(encode(Skeleton(joints, skeleton.parents, skeleton.names), ordering)))
-            priors.append(moving[len(skeleton) :].reshape(-1, 6))
-        tokens = np.full((size, max(map(len, sequences))), PAD)
-        for row, sequence in zip(tokens, sequences):
-            row[: len(sequence)] = sequence
-        inputs = torch.tensor(np.stack(points), dtype=torch.float32), torch.tensor(tokens)
-        return inputs if samples[0].prior is None else (*inputs, torch.tensor(np.stack(priors), dtype=torch.float32))
+        return tensors([samples[i] for i in rng.integers(0, len(samples), size=size)], ordering, point_count,
+                       augmented, rng)
 
     return batch
 
 
+def tensors(chosen: list[Example], ordering: str, point_count: int, augmented: bool,
+            rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+    """The batch of `make_batch` made of the `chosen` examples, each cloud subsampled (and augmented) by `rng`."""
+    points, sequences, priors = [], [], []
+    for example in chosen:
+        cloud, skeleton, prior = paper_frame(example)
+        cloud = cloud[rng.choice(len(cloud), size=point_count, replace=False)]
+        # The joints, then the prior's bone ends: they move with the cloud.
+        moving = skeleton.joints if prior is None else np.vstack([skeleton.joints, prior.reshape(-1, 3)])
+        if augmented:
+            cloud, moving = augment(cloud, moving, rng)
+        points.append(cloud)
+        joints = moving[: len(skeleton)]
+        sequences.append(with_markers(encode(Skeleton(joints, skeleton.parents, skeleton.names), ordering)))
+        priors.append(moving[len(skeleton) :].reshape(-1, 6))
+    tokens = np.full((len(chosen), max(map(len, sequences))), PAD)
+    for row, sequence in zip(tokens, sequences):
+        row[: len(sequence)] = sequence
+    inputs = torch.tensor(np.stack(points), dtype=torch.float32), torch.tensor(tokens)
+    return inputs if chosen[0].prior is None else (*inputs, torch.tensor(np.stack(priors), dtype=torch.float32))
+
+
 def validation(samples: list[Example], ordering: str, point_count: int, generated: int):
-    """A function scoring a model: mean loss on every held-out sample, CD metrics on `generated`."""
-    draw = make_batch(samples, ordering, point_count, augmented=False)
+    """A function scoring a model: mean loss over the held-out samples, each scored once; CD metrics
+    on the first `generated`."""
 
     def validate(model: SkeletonTransformer) -> dict[str, float]:
         device = next(model.parameters()).device
+
+        def loss(sample: Example) -> float:  # its points drawn by its id: the same whatever else is held out
+            rng = np.random.default_rng(zlib.crc32(sample.uuid.encode()))
+            return model(*(t.to(device) for t in tensors([sample], ordering, point_count, False, rng))).item()
+
         with torch.no_grad():
-            losses = [model(*(t.to(device) for t in draw(torch.Generator().manual_seed(i), 1))).item()
-                      for i in range(len(samples))]
+            losses = [loss(sample) for sample in samples]
         scores = {"loss": float(np.mean(losses)) if losses else float("nan")}
         distances, failed = [], 0
         for sample in samples[:generated]:
@@ -163,16 +163,10 @@ def train_skeleton(
     generated: int = 32,
     exclude: tuple[str, ...] = (),
     init: Path | None = None,
-    max_turn: float = 180.0,
-    settle_targets: bool = False,
 ) -> Path:
     """Train on every shard under `data` but samples whose id starts with an `exclude` prefix;
     returns the last checkpoint. `init` starts from another checkpoint's weights (of the same
-    config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer.
-    `max_turn` bounds the augmentation's turn about the vertical, in degrees; `settle_targets`
-    trains a guided model on joints settled onto the prior (`settled`)."""
-    if settle_targets and not model_config.prior_bones:  # before minutes of loading and priors
-        raise SkeletonError("--settle-targets needs a guided model (--prior-bones)")
+    config), e.g. to fine-tune a spatial model into a hierarchical one, with a fresh optimizer."""
     out.mkdir(parents=True, exist_ok=True)
     samples = load_examples(data, model_config.max_bones, exclude, model_config.prior_bones,
                             out / f"priors_{model_config.prior_bones}.pt")
@@ -180,13 +174,11 @@ def train_skeleton(
     training = [s for s in samples if not is_held_out(s.uuid, validation_percent)]
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
-    if settle_targets:
-        training = [settled(s) for s in training]
     torch.manual_seed(config.seed)
     return train(
         SkeletonTransformer(model_config),
         {"kind": "skeleton", "ordering": ordering, **model_config.to_dict()},
-        make_batch(training, ordering, model_config.points, augmented=True, max_turn=max_turn),
+        make_batch(training, ordering, model_config.points, augmented=True),
         validation(held_out, ordering, model_config.points, generated),
         config,
         out,

@@ -113,20 +113,24 @@ def selection_loss(model: JointSelector, inputs: tuple[torch.Tensor, ...]) -> to
     return keeping + moving
 
 
-def validation(examples: list[CurveExample], config: SelectorConfig):
+def validation(examples: list[CurveExample]):
     """A function scoring a selector on held-out rigs (posed copies left out): its loss, and CD-J2J
-    x100 in the sample's unit cube of the selected joints next to the whole curve skeleton's."""
+    x100 in the sample's unit cube of the joints it selects at its own threshold (the one that
+    ships) next to the whole curve skeleton's."""
     examples = [e for e in examples if not POSED.search(e.uuid) and len(e.curve) > 1]
     batch = make_batch(examples)
 
     def validate(model: JointSelector) -> dict[str, float]:
-        scores = {"loss": float(np.mean([selection_loss(model, batch(torch.Generator().manual_seed(i), 16)).item()
-                                         for i in range(8)]))} if examples else {}
+        device = next(model.parameters()).device
+        with torch.no_grad():
+            losses = [selection_loss(model, [t.to(device) for t in batch(torch.Generator().manual_seed(i), 16)]).item()
+                      for i in range(8 if examples else 0)]
+        scores = {"loss": float(np.mean(losses))} if losses else {}
         selected, whole, counts = [], [], []
         for example in examples:
             predicted = predict(model, example.curve.joints - example.centre, example.patches, example.features)
             try:
-                pruned_curve = moved_and_kept(example.curve, *predicted, config.threshold)
+                pruned_curve = moved_and_kept(example.curve, *predicted, model.config.threshold)
             except SkeletonError:
                 continue
             selected.append(100 * chamfer(pruned_curve.joints, example.truth))
@@ -154,7 +158,7 @@ def train_selector(data: Path, out: Path, model_config: SelectorConfig, config: 
         JointSelector(model_config),
         {"kind": "selector", **model_config.to_dict()},
         make_batch(training),
-        validation([e for e in examples if is_held_out(e.uuid, validation_percent)], model_config),
+        validation([e for e in examples if is_held_out(e.uuid, validation_percent)]),
         config,
         out,
         device,

@@ -13,9 +13,13 @@ class DDPMSchedule:
     """`steps` noise levels with betas rising linearly from `beta_start` to `beta_end` (Ho et al. 2020)."""
 
     def __init__(self, steps: int = 1000, beta_start: float = 1e-4, beta_end: float = 0.02) -> None:
-        self.steps = steps
+        self.steps, self.beta_start, self.beta_end = steps, beta_start, beta_end
         betas = torch.linspace(beta_start, beta_end, steps, dtype=torch.float64)
         self.alphas_cumprod = torch.cumprod(1 - betas, dim=0)
+
+    def to_dict(self) -> dict:
+        """What rebuilds this schedule: it is saved with the denoiser trained on it."""
+        return {"steps": self.steps, "beta_start": self.beta_start, "beta_end": self.beta_end}
 
     def add_noise(self, x0: torch.Tensor, noise: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """x_t = sqrt(a_t) x0 + sqrt(1 - a_t) noise, for a batch of levels `t` `(B,)`."""

@@ -25,6 +25,7 @@ import torch
 import torch.nn as nn
 
 from rigcli.layers import AdaptiveBlock, Block, ShapeEncoder, fourier_features, fourier_frequencies
+from rigcli.skinning.diffusion import DDPMSchedule
 from rigcli.skinning.parts import PART_FEATURES
 
 
@@ -49,9 +50,11 @@ class SkinningModelConfig:
 class SkinningDenoiser(nn.Module):
     """Predicts clean weights (as the residual to the prior) from a noised function on the surface."""
 
-    def __init__(self, config: SkinningModelConfig) -> None:
+    def __init__(self, config: SkinningModelConfig, schedule: DDPMSchedule | None = None) -> None:
         super().__init__()
         self.config = config
+        # The noise levels the time input counts: sampling must walk the schedule it was trained on.
+        self.schedule = schedule or DDPMSchedule()
         width = config.width
         self.register_buffer("frequencies", fourier_frequencies(config.fourier_frequencies))
         point_features = 3 + 3 + 6 * config.fourier_frequencies

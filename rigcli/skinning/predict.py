@@ -55,7 +55,7 @@ def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
     earlier or later. So the model may move weight one joint up or down the chain (93% of the
     artists' weight lies there), but no further.
     """
-    adjacent = torch.eye(prior.shape[-1])
+    adjacent = torch.eye(prior.shape[-1], device=prior.device)
     child = np.flatnonzero(parents >= 0)
     adjacent[child, parents[child]] = adjacent[parents[child], child] = 1
     return (prior > 0).float() @ adjacent > 0
@@ -64,7 +64,9 @@ def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
 def load_denoiser(path: str | os.PathLike = WEIGHTS) -> SkinningDenoiser:
     """The denoiser from a checkpoint (its config inside; optimizer state ignored)."""
     weights, config = read_checkpoint(path, "skinning")
-    model = SkinningDenoiser(SkinningModelConfig(**config))
+    # Files written before schedules were saved with their model were trained on the default one.
+    schedule = DDPMSchedule(**config.pop("schedule", {}))
+    model = SkinningDenoiser(SkinningModelConfig(**config), schedule)
     model.load_state_dict(weights)
     return model.eval()
 
@@ -89,16 +91,20 @@ def sample_weights(
     each by DDIM from noise on the context `points` and decoded at the queries a chunk at a time;
     raised to `SHARPNESS`, kept among each query's `support` `(M,J)` (see `candidate_joints`) and
     above `INFLUENCE_FLOOR` of the strongest (a row left empty falls back to the prior),
-    non-negative, rows summing to 1."""
+    non-negative, rows summing to 1; on the CPU, wherever the model is. The noise is drawn on the
+    CPU, so a seed gives the same draw on every device."""
+    device = next(model.parameters()).device
+    points, prior, joints, parents, mask, queries, query_prior, support = (
+        t.to(device) for t in (points, prior, joints, parents, mask, queries, query_prior, support))
     shape = model.shape(points)
     # Each step decodes at the context points themselves: their neighbours are found once.
     nearest = nearest_points(points[..., :3], points[..., :3], model.config.neighbours)
     levels = schedule.timesteps(steps)
     mean = 0
     for _ in range(samples):
-        x = torch.randn(prior.shape, generator=generator) * mask[:, None]
+        x = torch.randn(prior.shape, generator=generator).to(device) * mask[:, None]
         for level, next_level in zip(levels, [*levels[1:], None]):
-            tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level]))
+            tokens = model.encode(points, shape, x, prior, joints, parents, mask, torch.tensor([level], device=device))
             if next_level is not None:
                 x = schedule.step(model.decode(tokens, points, prior, mask, nearest), level, next_level, x) * mask[:, None]
         clean = torch.cat([model.decode(tokens, q, p, mask)[0] for q, p in
@@ -108,7 +114,7 @@ def sample_weights(
     weights[weights < INFLUENCE_FLOOR * weights.max(dim=1, keepdim=True).values] = 0
     empty = weights.sum(dim=1) < 1e-6
     weights[empty] = query_prior[0][empty]
-    return weights / weights.sum(dim=1, keepdim=True)
+    return (weights / weights.sum(dim=1, keepdim=True)).cpu()
 
 
 def diffusion_weights(
@@ -134,7 +140,7 @@ def diffusion_weights(
     parents = joints[np.maximum(skeleton.parents, 0)]  # the root stands for its own parent
     mask = torch.ones(1, len(skeleton), dtype=torch.bool)
     query_prior = batch_of_one(prior)
-    weights = sample_weights(model, DDPMSchedule(), *map(batch_of_one, (points, prior[nearest], joints, parents)),
+    weights = sample_weights(model, model.schedule, *map(batch_of_one, (points, prior[nearest], joints, parents)),
                              mask, batch_of_one(queries), query_prior, candidate_joints(query_prior[0], skeleton.parents),
                              generator=torch.Generator().manual_seed(seed)).numpy()
     one_part = parts[0, 1] == 0

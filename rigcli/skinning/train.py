@@ -148,12 +148,14 @@ def masked_mse(model: SkinningDenoiser, inputs: tuple[torch.Tensor, ...]) -> tor
 PROBED_LEVELS = (999, 500, 100, 0)
 
 
-def validation(examples: list[SkinExample], schedule: DDPMSchedule, config: SkinningModelConfig, queries: int):
-    """A function scoring a model on held-out examples: L1 (summed over joints, as the paper) of its
-    sampled weights and of the prior alone, at the examples' query points; and the mean squared
-    error of one pass at each of `PROBED_LEVELS` (in [-1, 1] units) next to the prior's."""
+def validation(examples: list[SkinExample], config: SkinningModelConfig, queries: int):
+    """A function scoring a model on held-out examples, on the model's own schedule: L1 (summed over
+    joints, as the paper) of its sampled weights and of the prior alone, at the examples' query
+    points; and the mean squared error of one pass at each of `PROBED_LEVELS` (in [-1, 1] units)
+    next to the prior's."""
 
     def validate(model: SkinningDenoiser) -> dict[str, float]:
+        schedule, device = model.schedule, next(model.parameters()).device
         model_l1, prior_l1, errors = [], [], {level: [] for level in ("prior", *PROBED_LEVELS)}
         for index, example in enumerate(examples):
             rng = np.random.default_rng(index)
@@ -170,8 +172,9 @@ def validation(examples: list[SkinExample], schedule: DDPMSchedule, config: Skin
             for level in PROBED_LEVELS:
                 t = torch.tensor([level])
                 noised = schedule.add_noise(2 * weights - 1, torch.randn(weights.shape, generator=generator), t)
+                inputs = (points, noised, prior, joints, parents, mask, t, query_points, query_prior)
                 with torch.no_grad():
-                    clean = model(points, noised, prior, joints, parents, mask, t, query_points, query_prior)
+                    clean = model(*(x.to(device) for x in inputs)).cpu()
                 errors[level].append(float((clean - target).square().mean()))
         return {"l1": float(np.mean(model_l1)), "prior_l1": float(np.mean(prior_l1)),
                 **{f"mse_{level}": float(np.mean(e)) for level, e in errors.items()}}
@@ -205,10 +208,10 @@ def train_skinning(
     schedule = DDPMSchedule()
     torch.manual_seed(config.seed)
     return train(
-        SkinningDenoiser(model_config),
-        {"kind": "skinning", **model_config.to_dict()},
+        SkinningDenoiser(model_config, schedule),
+        {"kind": "skinning", **model_config.to_dict(), "schedule": schedule.to_dict()},
         make_batch(training, schedule, model_config, queries),
-        validation(held_out, schedule, model_config, queries),
+        validation(held_out, model_config, queries),
         config,
         out,
         device,
