@@ -12,13 +12,15 @@ import PIL.Image
 import pytest
 import scipy.sparse
 import trimesh
+from click.testing import CliRunner
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 from scipy.spatial.transform import Rotation
 
 from conftest import RIGGED, TRAIN, requires_shared
+from rigcli.cli.data import command as data_command
 from rigcli.data.augment import plausible_pose, pose_rig
-from rigcli.data.build import build_dataset
+from rigcli.data.build import build_dataset, find_jobs, licence_family
 from rigcli.data.curate import curate
 from rigcli.data.dataset import RigDataset, is_held_out
 from rigcli.data.stats import histogram
@@ -292,3 +294,31 @@ def test_validation_holds_out_whole_models_with_their_posed_copies() -> None:
         assert all(is_held_out(f"{name}_pose{k}", 8) == is_held_out(name, 8) for k in (1, 2, 4))
     # Only a pose suffix ties ids together: other suffixes are models of their own.
     assert {is_held_out(f"{n}_dae", 8) for n in held} == {True, False}
+
+
+def test_a_build_keeps_only_the_rigs_of_the_licences_named(tmp_path: Path) -> None:
+    licences = {"cc0_man": "CC0-1.0 (Quaternius License.txt)", "sa_wolf": "CC-BY-SA-4.0 (nssm README)",
+                "by_fox": "CC-BY-3.0 (YoFrankie!)", "gpl_rat": "GPL-2.0-or-later (demo-models)",
+                "unstated_cow": "not stated (no licence file)", "figure0": "MIT (repo LICENSE)", "figure1": "GPL-3.0"}
+    rows = "".join(f"{name}\t{licence}\tanimal\n" for name, licence in licences.items())
+    (tmp_path / "MANIFEST.tsv").write_text(f"name\tlicense\tcategory\n{rows}", encoding="utf-8")
+    for name in ("cc0_man", "sa_wolf", "gpl_rat", "unstated_cow", "unlisted_cat"):
+        (tmp_path / f"{name}.obj").touch()
+        (tmp_path / f"{name}_rig.txt").touch()
+    (tmp_path / "by_fox.glb").touch()
+    write_articulation_npz(tmp_path / "figures.npz", [Sample(figure(), None, f"figure{i}", "figure") for i in range(2)])
+
+    jobs, skipped = find_jobs(tmp_path, frozenset({"CC0", "CC-BY", "MIT"}))
+    assert sorted(Path(job.name).name for job in jobs) == ["by_fox.glb", "cc0_man_rig.txt", "figures.npz"]
+    assert skipped[str(tmp_path / "sa_wolf_rig.txt")] == "licence CC-BY-SA is not among --licenses"
+    assert "not stated" in skipped[str(tmp_path / "unstated_cow_rig.txt")]
+    assert str(tmp_path / "unlisted_cat_rig.txt") in skipped and str(tmp_path / "gpl_rat_rig.txt") in skipped
+    shard = next(job for job in jobs if job.name.endswith(".npz"))
+    assert [source.uuid for source in shard.load()] == ["figure0"]
+    assert len(find_jobs(tmp_path)[0]) == 7  # without --licenses, every rig
+    assert [licence_family(t) for t in ("CC0-1.0 for media", "AGPL-3.0-or-later (Ruth2)", "MIT", "free to use")] == [
+        "CC0", "AGPL", "MIT", None]
+
+    result = CliRunner().invoke(data_command, ["build", "--out", str(tmp_path / "out"), "--from", str(tmp_path),
+                                               "--licenses", " , "])
+    assert result.exit_code == 2 and "at least one licence" in result.output

@@ -34,12 +34,17 @@ def command() -> None:
               help="Pose-augmented copies of each artist rig.")
 @click.option("--shard-size", default=500, show_default=True, type=click.IntRange(1), help="Samples per shard.")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(1), help="Worker processes.")
+@click.option("--licenses", help="Keep only the --from rigs whose MANIFEST.tsv licence is of these families, "
+                                 "e.g. CC0,MIT,CC-BY (CC-BY-SA is a family of its own) [default: every rig].")
 def build(out: Path, synth: int, seed: int, folders: tuple[Path, ...], poses: int, shard_size: int,
-          workers: int) -> None:
+          workers: int, licenses: str | None) -> None:
     """Curate rigs, sample their point clouds and write them as training shards."""
     if not synth and not folders:
         raise click.UsageError("give --synth N and/or --from FOLDER")
-    report = build_dataset(out, list(folders), synth, seed, poses, shard_size, workers)
+    families = None if licenses is None else frozenset(f.strip().upper() for f in licenses.split(",") if f.strip())
+    if families is not None and not families:
+        raise click.UsageError("--licenses needs at least one licence family, e.g. CC0,MIT")
+    report = build_dataset(out, list(folders), synth, seed, poses, shard_size, workers, families)
     console = Console()
     console.print(
         f"wrote {report['samples']} samples ({report['rigs_kept']} rigs + {report['posed_samples']} posed) "

@@ -22,6 +22,7 @@ from __future__ import annotations
 import csv
 import json
 import multiprocessing
+import re
 import time
 import traceback
 import zlib
@@ -100,12 +101,14 @@ def build_dataset(
     poses: int = 0,
     shard_size: int = 500,
     workers: int = 2,
+    licences: frozenset[str] | None = None,
 ) -> dict:
-    """Write the shards and `build_report.json` into `out`; returns the report."""
+    """Write the shards and `build_report.json` into `out`; returns the report. `licences` keeps
+    only the folders' rigs under those licence families (`find_jobs`); procedural ones are rigcli's own."""
     start = time.perf_counter()
     jobs, skipped = [], {}
     for folder in folders:
-        folder_jobs, folder_skipped = find_jobs(folder)
+        folder_jobs, folder_skipped = find_jobs(folder, licences)
         jobs += folder_jobs
         skipped.update(folder_skipped)
     jobs += [Job(f"synth:{seed + i}", partial(generated, seed + i)) for i in range(synth)]
@@ -144,7 +147,8 @@ def build_dataset(
         "failed": failures,
         "skipped": skipped,
         "settings": {"folders": [str(f.resolve()) for f in folders], "synth": synth, "seed": seed, "poses": poses,
-                     "shard_size": shard_size, "workers": workers},
+                     "shard_size": shard_size, "workers": workers,
+                     "licences": None if licences is None else sorted(licences)},
         "seconds": round(time.perf_counter() - start, 1),
     }
     with atomic_output(out / REPORT) as temporary:
@@ -163,17 +167,25 @@ def refuse_test_set(path: Path) -> None:
             raise RigcliError(f"{path} is in the test set {folder}: it must never be trained on")
 
 
-def find_jobs(folder: Path) -> tuple[list[Job], dict[str, str]]:
-    """A job per rigged file of `folder`, and the files passed over with why."""
+def find_jobs(folder: Path, licences: frozenset[str] | None = None) -> tuple[list[Job], dict[str, str]]:
+    """A job per rigged file of `folder`, and the files passed over with why. With `licences`
+    (families, as `licence_family` names them), only the rigs whose MANIFEST.tsv licence is one of
+    them: a rig the manifest does not name, or names no licence for, is passed over too."""
     refuse_test_set(folder)
     if not folder.is_dir():
         raise RigcliError(f"--from {folder} is not a folder")
     categories = read_manifest(folder / MANIFEST)
+    families = {name: licence_family(text) for name, text in read_manifest(folder / MANIFEST, "license").items()}
+    chosen = None if licences is None else frozenset(n for n, family in families.items() if family in licences)
     jobs, skipped = [], {}
     for path in sorted(folder.iterdir()):
         refuse_test_set(path)
         suffix = path.suffix.lower()
-        if path.name.endswith(RIG_SUFFIX):
+        name = path.name.removesuffix(RIG_SUFFIX) if path.name.endswith(RIG_SUFFIX) else path.stem
+        if chosen is not None and suffix != ".npz" and name not in chosen and (
+                path.name.endswith(RIG_SUFFIX) or suffix in GLTF_SUFFIXES):
+            skipped[str(path)] = f"licence {families.get(name) or 'not stated'} is not among --licenses"
+        elif path.name.endswith(RIG_SUFFIX):
             name = path.name.removesuffix(RIG_SUFFIX)
             mesh = path.with_name(f"{name}.obj")
             if mesh.is_file():
@@ -185,18 +197,25 @@ def find_jobs(folder: Path) -> tuple[list[Job], dict[str, str]]:
         elif suffix in GLTF_SUFFIXES:
             jobs.append(Job(str(path), partial(gltf_rig, path, categories.get(path.stem, UNKNOWN))))
         elif suffix == ".npz":
-            jobs.append(Job(str(path), partial(shard_rigs, path, categories)))
+            jobs.append(Job(str(path), partial(shard_rigs, path, categories, chosen)))
         elif suffix in UNREAD_SUFFIXES:
             skipped[str(path)] = UNREAD_SUFFIXES[suffix]
     return jobs, skipped
 
 
-def read_manifest(path: Path) -> dict[str, str]:
-    """Model name -> category from a MANIFEST.tsv (columns `name`, `category`), if there is one."""
+def read_manifest(path: Path, column: str = "category") -> dict[str, str]:
+    """Model name -> `column` (`category`, `license`, ...) from a MANIFEST.tsv, if there is one."""
     if not path.is_file():
         return {}
     with open(path, newline="", encoding="utf-8") as file:
-        return {row["name"]: row["category"] for row in csv.DictReader(file, delimiter="\t")}
+        return {row["name"]: row.get(column) or "" for row in csv.DictReader(file, delimiter="\t")}
+
+
+def licence_family(licence: str) -> str | None:
+    """The family of a MANIFEST `license` entry: its leading SPDX identifier less the version, in
+    capitals ("CC-BY-SA-4.0 (nssm README)" -> "CC-BY-SA"), or None where it names none ("not stated")."""
+    match = re.match(r"([A-Z][A-Za-z0-9]*(?:-[A-Z][A-Za-z]*)*)(?:-\d[\w.-]*)?(?=[\s;(]|$)", licence)
+    return match.group(1).upper() if match else None
 
 
 def artist_rig(mesh_path: Path, rig_path: Path, category: str) -> list[Source]:
@@ -211,10 +230,11 @@ def gltf_rig(path: Path, category: str) -> list[Source]:
     return [Source(path.stem, category, read_gltf_rig(path), real=True)]
 
 
-def shard_rigs(path: Path, categories: dict[str, str]) -> list[Source]:
+def shard_rigs(path: Path, categories: dict[str, str], chosen: frozenset[str] | None = None) -> list[Source]:
+    """The shard's rigs, only those named in `chosen` when it is given."""
     return [
         Source(s.uuid, s.category or categories.get(s.uuid, UNKNOWN), s.rig, real=True)
-        for s in read_articulation_npz(path)
+        for s in read_articulation_npz(path) if chosen is None or s.uuid in chosen
     ]
 
 
