@@ -1,9 +1,9 @@
 """Which of the curve skeleton's joints an artist would keep: a small learned selector.
 
 The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
-runs long: about 40 joints where artists place 21. Keeping only its joints that lie near an
-artist's joint would score CD-J2J 4.5 rather than 5.5 on data/rigged (weights/README.md), and the
-skeleton transformer, trained on two cores, does not learn that choice. This model learns it
+runs long: about twice as many joints as artists place. Keeping only its joints that lie near an
+artist's joint would score far better (weights/README.md), and the skeleton transformer, trained
+on two cores, does not learn that choice. This model learns it
 directly: a few self-attention layers over the curve skeleton's joints, each described by where it
 is and by what the shape and the curve look like around it, say which joints to keep and how far
 to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at

@@ -26,7 +26,7 @@ QUERY_CHUNK = 8192  # vertices decoded at once: bounds memory on 200k-vertex mes
 
 # Influences under this share of a vertex's strongest are dropped, and so are joints outside
 # `candidate_joints`: the model's small errors around "no influence" would otherwise add up over
-# dozens of joints (on 19 held-out artist models, precision 42% without the second rule, 70% with it).
+# dozens of joints.
 INFLUENCE_FLOOR = 0.05
 
 # Sampled functions averaged per mesh, and the power their mean is raised to before rows are
@@ -39,10 +39,9 @@ SAMPLES = 4
 SHARPNESS = 1.5
 
 # The share of the model's weights in the result on a one-part mesh, the rest the prior's. Artists
-# paint most one-part meshes smoothly (see parts.py), close to the prior, and on the 3 one-part
-# held-out models the model alone never beat the prior on deformation (4.0% worse with this
-# sampler); half of each beat both (L1 4.1%, deformation 2.2% better than the prior). Chosen from
-# 0.25, 0.5, 0.75 and 1 on those models alone; multi-part meshes take the model's weights whole.
+# paint most one-part meshes smoothly (see parts.py), close to the prior, which the model alone
+# does not beat there and half of each does (weights/README.md); multi-part meshes take the
+# model's weights whole.
 ONE_PART_TRUST = 0.5
 
 
@@ -50,10 +49,10 @@ def candidate_joints(prior: torch.Tensor, parents: np.ndarray) -> torch.Tensor:
     """`(M,J)` bool: the joints the prior `(M,J)` weights at each point, with their parents and
     children (`parents` covers the first joints; later, padded, slots get none).
 
-    The prior's own joints hold only 77% of the artists' weight on data/train, and the prior puts the
-    boundary between a bone and the next at the joint, where artists of different sources put it
-    earlier or later. So the model may move weight one joint up or down the chain (93% of the
-    artists' weight lies there), but no further.
+    The prior's own joints miss much of the artists' weight, because the prior puts the boundary
+    between a bone and the next at the joint, where artists of different sources put it earlier or
+    later. So the model may move weight one joint up or down the chain, where nearly all the
+    artists' weight lies, but no further.
     """
     adjacent = torch.eye(prior.shape[-1], device=prior.device)
     child = np.flatnonzero(parents >= 0)
