@@ -104,6 +104,7 @@ def assert_no_reader(fifo: Path) -> None:
     assert raised.value.errno == errno.ENXIO, "a worker still reads the pipe"
 
 
+@pytest.mark.slow
 def test_broken_files_are_reported_and_finished_files_are_not_redone(tmp_path: Path) -> None:
     inputs, skeletons = models(tmp_path, ["models/mannequin.obj", "models/deep/mannequin.obj"])
     for name, (text, _) in BROKEN.items():
@@ -153,6 +154,7 @@ def test_broken_files_are_reported_and_finished_files_are_not_redone(tmp_path: P
     assert fingerprint(out) == before
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_recorded_and_the_next_run_finishes(tmp_path: Path) -> None:
     inputs, skeletons = models(tmp_path, ["a.obj"])
     shutil.copy(MANNEQUIN_RIG, skeletons / "hang_rig.txt")
@@ -192,6 +194,7 @@ def test_a_killed_worker_is_recorded_and_the_next_run_finishes(tmp_path: Path) -
     assert fingerprint(out)["a.glb"] == before["a.glb"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Path, signal_number: int) -> None:
     inputs, skeletons = models(tmp_path, ["a.obj"])
@@ -230,6 +233,7 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Pat
     assert tree(out) == {"a.glb", "z.glb"}
 
 
+@pytest.mark.slow
 def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
     # A checkout whose weights/ folder is empty: the package copied beside one, run from there.
     checkout = tmp_path / "checkout"
@@ -268,6 +272,7 @@ def test_bad_arguments_are_one_line(tmp_path: Path, case: str, code: int, words:
     assert not (tmp_path / "out").exists() or not tree(tmp_path / "out")
 
 
+@pytest.mark.slow
 def test_ray_gives_the_same_outputs_as_local_processes(tmp_path: Path) -> None:
     ray = pytest.importorskip("ray")
     inputs, skeletons = models(tmp_path, ["a.obj", "sub/b.obj"])

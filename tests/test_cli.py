@@ -43,6 +43,7 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *words: str) -> N
         assert word.lower() in lines[0].lower(), lines[0]
 
 
+@pytest.mark.slow
 def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
     output = tmp_path / "mannequin.glb"
     result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output)
@@ -53,6 +54,7 @@ def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == [output]
 
 
+@pytest.mark.slow
 @requires_rigcheck
 def test_example_passes_rigcheck(tmp_path: Path) -> None:
     output = tmp_path / "mannequin.glb"
@@ -60,6 +62,7 @@ def test_example_passes_rigcheck(tmp_path: Path) -> None:
     assert_rigcheck_passes(output, tmp_path / "report")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ordering", ["spatial", "hier"])
 def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering: str) -> None:
     result = rig(MANNEQUIN, "-o", tmp_path / "out.glb", "--skeleton-only", tmp_path / "out_rig.txt",
@@ -71,6 +74,7 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering
     np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
     result = rig(MANNEQUIN, "--generator", "geometric", "--skinning", "prior", "-o", tmp_path / "out.glb",
                  "--skeleton-only", tmp_path / "out_rig.txt")
@@ -184,6 +188,7 @@ def test_full_disk_leaves_no_partial_file(tmp_path: Path) -> None:
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 @requires_shared
 def test_rigged_input_with_own_skeleton_roundtrips(tmp_path: Path) -> None:
     obj, skeleton = RIGGED / "quaternius_Fish1.obj", RIGGED / "quaternius_Fish1_rig.txt"
@@ -207,6 +212,7 @@ def every_output(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subpro
     return folder, result
 
 
+@pytest.mark.slow
 def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.CompletedProcess]) -> None:
     folder, result = every_output
     assert result.returncode == 0, result.stderr
@@ -231,6 +237,7 @@ def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.Comple
         assert preview.format == "PNG" and preview.size == (1024, 512)
 
 
+@pytest.mark.slow
 @requires_rigcheck
 @pytest.mark.parametrize("name", ["m.glb", "m.gltf", "m.fbx"])
 def test_every_output_passes_rigcheck(every_output: tuple[Path, subprocess.CompletedProcess], name: str) -> None:
@@ -253,6 +260,7 @@ def test_one_bad_output_stops_the_run_before_any_file(tmp_path: Path, options: l
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_demo_animation_without_gltf_output_warns(tmp_path: Path) -> None:
     output = tmp_path / "m_rig.txt"
     result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output, "--demo-animation")
@@ -262,6 +270,7 @@ def test_demo_animation_without_gltf_output_warns(tmp_path: Path) -> None:
     assert output.is_file()
 
 
+@pytest.mark.slow
 @requires_shared
 def test_mixamo_names_on_a_fish_warn_and_keep_its_names(tmp_path: Path) -> None:
     output = tmp_path / "fish.glb"

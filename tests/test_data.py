@@ -196,6 +196,7 @@ def built(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 @requires_shared
 def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) -> None:
     dataset = RigDataset(built)
@@ -220,6 +221,7 @@ def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) 
         assert np.abs(cube.center).max() < 2e-4 and abs(cube.scale - 1) < 2e-3, sample.uuid
 
 
+@pytest.mark.slow
 @requires_shared
 def test_build_records_categories_and_poses(built: Path) -> None:
     by_uuid = {sample.uuid: sample for sample in RigDataset(built)}
@@ -241,6 +243,7 @@ def test_build_records_categories_and_poses(built: Path) -> None:
     assert report["failed"] == {} and report["dropped"] == {}
 
 
+@pytest.mark.slow
 @requires_shared
 def test_stats_prints_the_counts_and_draws_the_histogram(built: Path, tmp_path: Path) -> None:
     png = tmp_path / "bones.png"
@@ -278,6 +281,7 @@ def test_the_test_set_is_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_generated_samples_are_built_with_their_family(tmp_path: Path) -> None:
     report = build_dataset(tmp_path, [], synth=2, seed=11, poses=3, workers=1)
     samples = RigDataset(tmp_path)

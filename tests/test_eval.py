@@ -31,15 +31,22 @@ def load(name: str):
     return vertices, skeleton, weights
 
 
-@requires_shared
-@pytest.mark.parametrize("name", rigged_models())
-def test_ground_truth_against_itself_scores_perfectly(name: str) -> None:
-    vertices, skeleton, weights = load(name)
-    cube = UnitCube.fit(vertices)
-    perfect = {"cd_j2j": 0, "cd_j2b": 0, "cd_b2b": 0}
-    assert skeleton_metrics(skeleton, skeleton, cube) == pytest.approx(perfect, abs=1e-12)
-    scores = skinning_metrics(weights, weights, skeleton, vertices, cube)
-    assert scores == {"precision": 100, "recall": 100, "avg_l1": 0, "deformation": 0}
+def test_a_hand_made_rig_scores_the_hand_computed_distances_and_influences() -> None:
+    # A 2-unit arm along x, predicted along y instead, on a mesh 2 units wide: in its unit cube each
+    # skeleton's far joint, and on average each bone sample, is half a unit from the other's.
+    vertices = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 2, 0]])
+    truth = Skeleton(np.array([[0.0, 0, 0], [2, 0, 0]]), np.array([-1, 0]), ["a", "b"])
+    predicted = Skeleton(np.array([[0.0, 0, 0], [0, 2, 0]]), np.array([-1, 0]), ["a", "b"])
+    scores = skeleton_metrics(predicted, truth, UnitCube.fit(vertices))
+    assert scores == pytest.approx({"cd_j2j": 50, "cd_j2b": 50, "cd_b2b": 50}, rel=1e-9)
+    # One vertex of four split half and half where the artist gave it wholly to the root: half of
+    # its influences are right (precision, per vertex, 7/8 in all) and it is off by 1 in L1.
+    gt = np.array([[1.0, 0], [1, 0], [0, 1], [0, 1]])
+    pred = np.array([[1.0, 0], [0.5, 0.5], [0, 1], [0, 1]])
+    skinning = skinning_metrics(pred, gt, truth, vertices, UnitCube.fit(vertices))
+    assert skinning["precision"] == pytest.approx(87.5) and skinning["recall"] == pytest.approx(100)
+    assert skinning["avg_l1"] == pytest.approx(0.25)
+    assert skinning["deformation"] > 0
 
 
 @requires_shared

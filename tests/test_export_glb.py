@@ -253,6 +253,7 @@ def test_textured_original_keeps_its_texture(tmp_path):
         ("quaternius_Spider", "spider_demo.gltf", 4, True),
     ],
 )
+@pytest.mark.slow
 def test_rigcheck_accepts(tmp_path, name, file, max_influences, demo_animation):
     rig = cesium_man() if name == "cesium" else obj_rig(name)
     path = tmp_path / file

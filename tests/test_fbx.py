@@ -331,6 +331,7 @@ def blender_pose(path: Path, poses: list | dict, out: Path) -> np.ndarray:
     return np.load(out)
 
 
+@pytest.mark.slow
 @requires_rigcheck
 @pytest.mark.parametrize("model", ["tree", pytest.param("cesium", marks=requires_shared)])
 def test_blender_poses_fbx_like_glb(tmp_path, model):
@@ -364,6 +365,7 @@ def test_blender_poses_fbx_like_glb(tmp_path, model):
     assert np.linalg.norm(from_fbx - from_glb, axis=1).max() < 1e-5 * diagonal + 1e-6
 
 
+@pytest.mark.slow
 @requires_rigcheck
 def test_blender_plays_the_fbx_demo_clip(tmp_path):
     rig = branching_rig()

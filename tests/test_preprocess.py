@@ -102,6 +102,7 @@ def test_remesh_rejects_a_mesh_without_faces():
         sdf_remesh(np.eye(3), np.zeros((0, 3), np.int64))
 
 
+@pytest.mark.slow
 @requires_shared
 @pytest.mark.parametrize("name", ["khronos_CesiumMan", "assimp_Testwuson", "quaternius_Female_Casual"])
 def test_remesh_of_rigged_models_is_watertight_and_close(name):

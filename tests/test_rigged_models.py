@@ -19,7 +19,7 @@ from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import rig_mesh
 from rigcli.rig import Rig
 
-pytestmark = [requires_shared, requires_rigcheck]
+pytestmark = [requires_shared, requires_rigcheck, pytest.mark.slow]
 
 # godot_LeftHandHumanoid.gltf names a texture, hand.png, that is not shipped beside it.
 TEXTURED_ORIGINALS = ["khronos_CesiumMan.glb", "khronos_Fox.glb", "godot_platformer_player.glb"]

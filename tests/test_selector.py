@@ -54,6 +54,7 @@ def test_patches_hold_the_way_to_each_nearest_surface_point_and_its_normal() -> 
     assert np.allclose(patches, [0, 0.05, 0, 0, 1, 0])
 
 
+@pytest.mark.slow
 def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() -> None:
     curve = arm_curve()
     cloud = np.concatenate([np.column_stack([curve.joints + [0, 0.05, 0], np.tile([0, 1, 0], (6, 1))])] * 32)
@@ -111,6 +112,7 @@ def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
     assert np.array_equal(chosen.joints, candidates.joints)
 
 
+@pytest.mark.slow
 @requires_shared
 @pytest.mark.skipif(not WEIGHTS.is_file(), reason="no joint selector is installed")
 def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:

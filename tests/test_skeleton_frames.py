@@ -4,6 +4,7 @@ mesh's own frame and units (the paper's released code once mixed these frames up
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from rigcli.data.build import unit_cube_sample
@@ -24,6 +25,7 @@ def test_paper_frame_is_z_up_and_invertible() -> None:
     assert np.allclose(from_paper_frame(to_paper_frame(points)), points)
 
 
+@pytest.mark.slow
 def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
     sample = generate(7, "mechanism")  # placed at a random scale, offset and orientation
     rig = sample.rig

@@ -104,6 +104,7 @@ def test_farthest_points_spread_over_the_cloud() -> None:
     assert spread > 2 * torch.pdist(cloud[0, :16]).min()
 
 
+@pytest.mark.slow
 @CONFIGS
 def test_tiny_model_overfits_one_skeleton(config: SkeletonModelConfig) -> None:
     torch.manual_seed(0)
@@ -197,6 +198,7 @@ def test_side_by_side_decoding_matches_one_at_a_time() -> None:
         assert len(tokens) % 6 == 0 and 0 < len(tokens) <= 6 * TINY_GUIDED.max_bones and max(tokens) < 128
 
 
+@pytest.mark.slow
 def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() -> None:
     model, _ = load_model(weights_path("spatial"))
     mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
@@ -308,6 +310,7 @@ def test_prior_cache_is_read_by_sample_and_gains_the_samples_it_lacks(tmp_path: 
     assert sorted(torch.load(cache, weights_only=False)) == ["s0", "s1"]
 
 
+@pytest.mark.slow
 @requires_shared
 def test_the_shipped_model_finds_a_held_out_artists_skeleton() -> None:
     # quaternius_Pug is one of data/train's models held out of training. `rig`'s default decoding

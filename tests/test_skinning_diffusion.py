@@ -89,6 +89,7 @@ def test_unused_joint_slots_change_nothing() -> None:
     torch.testing.assert_close(run(5), run(16), atol=1e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_tiny_model_overfits_one_rig() -> None:
     sample = unit_cube_sample(generate(3, "humanoid").rig, "one", "humanoid")
     example = skin_example(sample)
@@ -155,6 +156,7 @@ def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_mode
         assert np.abs(alone - prior).sum(axis=1).mean() > 0.02
 
 
+@pytest.mark.slow
 @requires_shared
 def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
     # A 13-part robot from the test set, never trained on: the prior's L1 there is 1.44, the worst but two.

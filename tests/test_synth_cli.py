@@ -6,11 +6,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 
 from conftest import assert_rigcheck_passes, requires_rigcheck
 from rigcli.data.synth.generate import FAMILIES
 
 
+@pytest.mark.slow
 @requires_rigcheck
 def test_one_glb_per_family_passes_rigcheck(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-m", "rigcli.data.synth", "--n", "8", "--out", str(tmp_path)],
