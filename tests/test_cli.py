@@ -19,8 +19,11 @@ from PIL import Image
 from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
 from rigcli.cli.common import run
 from rigcli.cli.rig import command as rig_command
+from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.gltf_rig import read_gltf_rig
+from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN = EXAMPLES / "mannequin.obj"
@@ -69,7 +72,12 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering
                  "--ordering", ordering)
     assert result.returncode == 0, result.stderr
     skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
-    assert len(skeleton) >= 2
+    # Against the mannequin's own 22 joints the geometric baseline scores CD-J2J 3.12 with 33; the
+    # shipped models 1.97 with 27 (spatial) and 2.69 with 23 (hier).
+    truth = read_rignet(MANNEQUIN_RIG)[0]
+    score = skeleton_metrics(skeleton, truth, UnitCube.fit(load_mesh(MANNEQUIN).vertices))
+    assert score["cd_j2j"] < {"spatial": 2.5, "hier": 3.1}[ordering]
+    assert 15 <= len(skeleton) <= 33
     rig_back = read_gltf_rig(tmp_path / "out.glb")
     np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
 

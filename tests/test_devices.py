@@ -15,6 +15,7 @@ import torch
 from torch.overrides import TorchFunctionMode
 from torch.utils._pytree import tree_flatten, tree_map_only
 
+from rigcli.rig import Skeleton
 from rigcli.skeleton import train as skeleton_train
 from rigcli.skeleton import train_selector
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
@@ -126,7 +127,7 @@ def five_joints() -> tuple[np.ndarray, np.ndarray]:
 
 def test_skeleton_validation_keeps_its_tensors_on_the_models_device() -> None:
     joints, cloud = five_joints()
-    skeleton = skeleton_train.Skeleton(joints, [-1, 0, 1, 1, 1], tuple("abcde"))
+    skeleton = Skeleton(joints, [-1, 0, 1, 1, 1], tuple("abcde"))
     examples = [skeleton_train.Example(cloud, skeleton, f"s{i}") for i in range(2)]
     torch.manual_seed(0)
     model = SkeletonTransformer(TINY_SKELETON).eval()
@@ -138,7 +139,7 @@ def test_skeleton_validation_keeps_its_tensors_on_the_models_device() -> None:
 
 def test_selector_validation_keeps_its_tensors_on_the_models_device() -> None:
     joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]])
-    curve = train_selector.Skeleton(joints, np.array([-1, 0, 1, 1, 3, 4]), tuple("abcdef"))
+    curve = Skeleton(joints, np.array([-1, 0, 1, 1, 3, 4]), tuple("abcdef"))
     cloud = np.concatenate([np.column_stack([joints + [0, 0.05, 0], np.tile([0, 1, 0], (6, 1))])] * 32)
     features = train_selector.joint_features(curve, cloud)
     example = train_selector.CurveExample(curve, cloud[:, :3].mean(axis=0), train_selector.joint_patches(joints, cloud),

@@ -21,10 +21,10 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.npz import write_articulation_npz
 from rigcli.io.rignet import read_rignet
 from rigcli.layers import KVCache, farthest_points
-from rigcli.pipeline import SAMPLES
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import agreed, choose, generate_skeleton, load_model, model_inputs, prior_input, weights_path
+from rigcli.skeleton.generate import agreed, choose, load_model, model_inputs, prior_input, weights_path
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
@@ -312,12 +312,17 @@ def test_prior_cache_is_read_by_sample_and_gains_the_samples_it_lacks(tmp_path: 
 
 @pytest.mark.slow
 @requires_shared
-def test_the_shipped_model_finds_a_held_out_artists_skeleton() -> None:
-    # quaternius_Pug is one of data/train's models held out of training. `rig`'s default decoding
-    # scores CD-J2J 5.9 there, the geometric baseline 5.85; mixed-up frames or a broken vote land far off.
+def test_the_shipped_skeleton_of_a_held_out_artist_model_is_no_worse_than_the_baseline() -> None:
+    # quaternius_Pug is one of data/train's models held out of training. `rig`'s default skeleton
+    # (selector, 8 draws, vote) is a thinned, moved baseline: a little worse on CD-J2J there
+    # (6.08 against 5.85) with fewer joints (41 against 47), better on J2B and B2B (3.96 / 4.87
+    # against 4.23 / 5.28). Mixed-up frames, a broken selector or vote land far off all three.
     assert is_held_out("quaternius_Pug", 3)
     mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
     truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
-    model, ordering = load_model(weights_path("spatial"))
-    skeleton = generate_skeleton(mesh, model, ordering, samples=SAMPLES)
-    assert skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))["cd_j2j"] < 7.0
+    cube = UnitCube.fit(mesh.vertices)
+    shipped, baseline = (Rigger(generator=generator).skeleton(mesh) for generator in ("transformer", "geometric"))
+    ours, theirs = skeleton_metrics(shipped, truth, cube), skeleton_metrics(baseline, truth, cube)
+    assert len(shipped) <= len(baseline)
+    assert ours["cd_j2j"] < theirs["cd_j2j"] + 0.5
+    assert ours["cd_j2b"] < theirs["cd_j2b"] + 0.1 and ours["cd_b2b"] < theirs["cd_b2b"] + 0.1
