@@ -181,6 +181,7 @@ def test_missing_output_folder_and_bad_suffix(tmp_path: Path) -> None:
     assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "o.png"), ".glb")
 
 
+@pytest.mark.slow
 def test_full_disk_leaves_no_partial_file(tmp_path: Path) -> None:
     # A file-size limit makes writes fail the way a full disk does (Python ignores SIGXFSZ).
     def limit_file_size() -> None:

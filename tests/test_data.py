@@ -266,6 +266,7 @@ def test_histogram_bins_of_ten() -> None:
     assert histogram(np.array([2, 10, 11, 35])) == [(1, 10, 2), (11, 20, 1), (21, 30, 0), (31, 40, 1)]
 
 
+@pytest.mark.slow
 @requires_shared
 def test_the_test_set_is_refused(tmp_path: Path) -> None:
     command = ["build", "--out", str(tmp_path / "out"), "--from", str(RIGGED)]

@@ -269,6 +269,7 @@ def test_joints_settle_onto_the_nearest_point_of_the_curve_skeletons_bones() -> 
     assert np.allclose(settled, [[0, 0, -0.2], [0, 0, 0.4], [0.2, 0, 0], [0, 0, 0.01]])
 
 
+@pytest.mark.slow
 def test_a_raised_copy_gate_samples_joints_at_the_priors_bone_ends() -> None:
     torch.manual_seed(0)
     model = SkeletonTransformer(TINY_GUIDED).eval()

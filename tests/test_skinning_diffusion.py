@@ -119,6 +119,7 @@ def test_candidates_are_the_prior_joints_with_their_parents_and_children() -> No
     assert torch.equal(candidate_joints(prior, parents), expected)
 
 
+@pytest.mark.slow
 def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() -> None:
     mesh = load_mesh(EXAMPLES / "mannequin.obj")
     skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
@@ -135,6 +136,7 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert diffusion_weights(mesh, skeleton, prior, small) is prior
 
 
+@pytest.mark.slow
 def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_model(
         monkeypatch: pytest.MonkeyPatch) -> None:
     mannequin = load_mesh(EXAMPLES / "mannequin.obj")
