@@ -257,6 +257,7 @@ def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
         ("output is input", 1, "must not be the input"),
     ],
 )
+@pytest.mark.slow
 def test_bad_arguments_are_one_line(tmp_path: Path, case: str, code: int, words: str) -> None:
     inputs, _ = models(tmp_path, ["sub/a.obj"])
     args = {

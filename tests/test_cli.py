@@ -126,6 +126,7 @@ BAD_INPUTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(BAD_INPUTS))
 def test_bad_input_is_one_line_and_no_output(tmp_path: Path, name: str) -> None:
     text, word = BAD_INPUTS[name]

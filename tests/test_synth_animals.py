@@ -78,6 +78,7 @@ def test_left_and_right_joints_mirror_each_other(family):
             assert skeleton.joints[left][0] > 0  # the model's left is +X when it faces +Z
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("family", FAMILIES)
 def test_meshes_are_watertight_fully_weighted_and_hold_their_joints(family):
     for seed in MESH_SEEDS:

@@ -97,6 +97,7 @@ def finished(request):
     return samples
 
 
+@pytest.mark.slow
 def test_finished_samples_are_closed_weighted_and_hold_their_joints(finished):
     for sample in finished:
         mesh, skeleton = sample.rig.mesh.to_trimesh(), sample.rig.skeleton
