@@ -19,8 +19,11 @@ from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires
 import rigcli.models
 from rigcli.cli.common import run
 from rigcli.cli.rig import command as rig_command
+from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.gltf_rig import read_gltf_rig
+from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.normalize import UnitCube
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN = EXAMPLES / "mannequin.obj"
@@ -43,6 +46,7 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *words: str) -> N
         assert word.lower() in lines[0].lower(), lines[0]
 
 
+@pytest.mark.slow
 def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
     output = tmp_path / "mannequin.glb"
     result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output)
@@ -53,6 +57,7 @@ def test_example_rigs_into_a_valid_glb(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == [output]
 
 
+@pytest.mark.slow
 @requires_rigcheck
 def test_example_passes_rigcheck(tmp_path: Path) -> None:
     output = tmp_path / "mannequin.glb"
@@ -60,17 +65,24 @@ def test_example_passes_rigcheck(tmp_path: Path) -> None:
     assert_rigcheck_passes(output, tmp_path / "report")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ordering", ["spatial", "hier"])
 def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering: str) -> None:
     result = rig(MANNEQUIN, "-o", tmp_path / "out.glb", "--skeleton-only", tmp_path / "out_rig.txt",
                  "--ordering", ordering)
     assert result.returncode == 0, result.stderr
     skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
-    assert len(skeleton) >= 2
+    # Against the mannequin's own 22 joints the geometric baseline scores CD-J2J 3.12 with 33; the
+    # shipped models 1.97 with 27 (spatial) and 2.69 with 23 (hier).
+    truth = read_rignet(MANNEQUIN_RIG)[0]
+    score = skeleton_metrics(skeleton, truth, UnitCube.fit(load_mesh(MANNEQUIN).vertices))
+    assert score["cd_j2j"] < {"spatial": 2.5, "hier": 3.1}[ordering]
+    assert 15 <= len(skeleton) <= 33
     rig_back = read_gltf_rig(tmp_path / "out.glb")
     np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
     result = rig(MANNEQUIN, "--generator", "geometric", "--skinning", "prior", "-o", tmp_path / "out.glb",
                  "--skeleton-only", tmp_path / "out_rig.txt")
@@ -113,6 +125,7 @@ BAD_INPUTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(BAD_INPUTS))
 def test_bad_input_is_one_line_and_no_output(tmp_path: Path, name: str) -> None:
     text, word = BAD_INPUTS[name]
@@ -168,6 +181,7 @@ def test_missing_output_folder_and_bad_suffix(tmp_path: Path) -> None:
     assert_one_line_error(rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "o.png"), ".glb")
 
 
+@pytest.mark.slow
 def test_full_disk_leaves_no_partial_file(tmp_path: Path) -> None:
     # A file-size limit makes writes fail the way a full disk does (Python ignores SIGXFSZ).
     def limit_file_size() -> None:
@@ -183,6 +197,7 @@ def test_full_disk_leaves_no_partial_file(tmp_path: Path) -> None:
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 @requires_shared
 def test_rigged_input_with_own_skeleton_roundtrips(tmp_path: Path) -> None:
     obj, skeleton = RIGGED / "quaternius_Fish1.obj", RIGGED / "quaternius_Fish1_rig.txt"
@@ -206,6 +221,7 @@ def every_output(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subpro
     return folder, result
 
 
+@pytest.mark.slow
 def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.CompletedProcess]) -> None:
     folder, result = every_output
     assert result.returncode == 0, result.stderr
@@ -230,6 +246,7 @@ def test_one_run_writes_every_output(every_output: tuple[Path, subprocess.Comple
         assert preview.format == "PNG" and preview.size == (1024, 512)
 
 
+@pytest.mark.slow
 @requires_rigcheck
 @pytest.mark.parametrize("name", ["m.glb", "m.gltf", "m.fbx"])
 def test_every_output_passes_rigcheck(every_output: tuple[Path, subprocess.CompletedProcess], name: str) -> None:
@@ -252,6 +269,7 @@ def test_one_bad_output_stops_the_run_before_any_file(tmp_path: Path, options: l
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_demo_animation_without_gltf_output_warns(tmp_path: Path) -> None:
     output = tmp_path / "m_rig.txt"
     result = rig(MANNEQUIN, "--skeleton", MANNEQUIN_RIG, "-o", output, "--demo-animation")
@@ -261,6 +279,7 @@ def test_demo_animation_without_gltf_output_warns(tmp_path: Path) -> None:
     assert output.is_file()
 
 
+@pytest.mark.slow
 @requires_shared
 def test_mixamo_names_on_a_fish_warn_and_keep_its_names(tmp_path: Path) -> None:
     output = tmp_path / "fish.glb"

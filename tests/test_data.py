@@ -12,13 +12,15 @@ import PIL.Image
 import pytest
 import scipy.sparse
 import trimesh
+from click.testing import CliRunner
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist
 from scipy.spatial.transform import Rotation
 
 from conftest import RIGGED, TRAIN, requires_shared
+from rigcli.cli.data import command as data_command
 from rigcli.data.augment import plausible_pose, pose_rig
-from rigcli.data.build import build_dataset
+from rigcli.data.build import build_dataset, find_jobs, licence_family
 from rigcli.data.curate import curate
 from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.data.stats import histogram
@@ -194,6 +196,7 @@ def built(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 @requires_shared
 def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) -> None:
     dataset = list(iter_samples(built))
@@ -218,6 +221,7 @@ def test_built_samples_are_valid_rigs_in_the_frame_of_their_points(built: Path) 
         assert np.abs(cube.center).max() < 2e-4 and abs(cube.scale - 1) < 2e-3, sample.uuid
 
 
+@pytest.mark.slow
 @requires_shared
 def test_build_records_categories_and_poses(built: Path) -> None:
     by_uuid = {sample.uuid: sample for sample in list(iter_samples(built))}
@@ -239,6 +243,7 @@ def test_build_records_categories_and_poses(built: Path) -> None:
     assert report["failed"] == {} and report["dropped"] == {}
 
 
+@pytest.mark.slow
 @requires_shared
 def test_stats_prints_the_counts_and_draws_the_histogram(built: Path, tmp_path: Path) -> None:
     png = tmp_path / "bones.png"
@@ -261,6 +266,7 @@ def test_histogram_bins_of_ten() -> None:
     assert histogram(np.array([2, 10, 11, 35])) == [(1, 10, 2), (11, 20, 1), (21, 30, 0), (31, 40, 1)]
 
 
+@pytest.mark.slow
 @requires_shared
 def test_the_test_set_is_refused(tmp_path: Path) -> None:
     command = ["build", "--out", str(tmp_path / "out"), "--from", str(RIGGED)]
@@ -276,6 +282,7 @@ def test_the_test_set_is_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_generated_samples_are_built_with_their_family(tmp_path: Path) -> None:
     report = build_dataset(tmp_path, [], synth=2, seed=11, poses=3, workers=1)
     samples = list(iter_samples(tmp_path))
@@ -292,3 +299,31 @@ def test_validation_holds_out_whole_models_with_their_posed_copies() -> None:
         assert all(is_held_out(f"{name}_pose{k}", 8) == is_held_out(name, 8) for k in (1, 2, 4))
     # Only a pose suffix ties ids together: other suffixes are models of their own.
     assert {is_held_out(f"{n}_dae", 8) for n in held} == {True, False}
+
+
+def test_a_build_keeps_only_the_rigs_of_the_licences_named(tmp_path: Path) -> None:
+    licences = {"cc0_man": "CC0-1.0 (Quaternius License.txt)", "sa_wolf": "CC-BY-SA-4.0 (nssm README)",
+                "by_fox": "CC-BY-3.0 (YoFrankie!)", "gpl_rat": "GPL-2.0-or-later (demo-models)",
+                "unstated_cow": "not stated (no licence file)", "figure0": "MIT (repo LICENSE)", "figure1": "GPL-3.0"}
+    rows = "".join(f"{name}\t{licence}\tanimal\n" for name, licence in licences.items())
+    (tmp_path / "MANIFEST.tsv").write_text(f"name\tlicense\tcategory\n{rows}", encoding="utf-8")
+    for name in ("cc0_man", "sa_wolf", "gpl_rat", "unstated_cow", "unlisted_cat"):
+        (tmp_path / f"{name}.obj").touch()
+        (tmp_path / f"{name}_rig.txt").touch()
+    (tmp_path / "by_fox.glb").touch()
+    write_articulation_npz(tmp_path / "figures.npz", [Sample(figure(), None, f"figure{i}", "figure") for i in range(2)])
+
+    jobs, skipped = find_jobs(tmp_path, frozenset({"CC0", "CC-BY", "MIT"}))
+    assert sorted(Path(job.name).name for job in jobs) == ["by_fox.glb", "cc0_man_rig.txt", "figures.npz"]
+    assert skipped[str(tmp_path / "sa_wolf_rig.txt")] == "licence CC-BY-SA is not among --licenses"
+    assert "not stated" in skipped[str(tmp_path / "unstated_cow_rig.txt")]
+    assert str(tmp_path / "unlisted_cat_rig.txt") in skipped and str(tmp_path / "gpl_rat_rig.txt") in skipped
+    shard = next(job for job in jobs if job.name.endswith(".npz"))
+    assert [source.uuid for source in shard.load()] == ["figure0"]
+    assert len(find_jobs(tmp_path)[0]) == 7  # without --licenses, every rig
+    assert [licence_family(t) for t in ("CC0-1.0 for media", "AGPL-3.0-or-later (Ruth2)", "MIT", "free to use")] == [
+        "CC0", "AGPL", "MIT", None]
+
+    result = CliRunner().invoke(data_command, ["build", "--out", str(tmp_path / "out"), "--from", str(tmp_path),
+                                               "--licenses", " , "])
+    assert result.exit_code == 2 and "at least one licence" in result.output

@@ -23,14 +23,14 @@ from rigcli.io.npz import write_articulation_npz
 from rigcli.io.rignet import read_rignet
 from rigcli.layers import KVCache, farthest_points
 from rigcli.models import skeleton_path
-from rigcli.pipeline import DRAWS
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.generate import choose, generate_skeleton, load_model, model_inputs, prior_input, vote
+from rigcli.skeleton.generate import choose, load_model, model_inputs, prior_input, vote
 from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.skeleton.prior import onto_curve, prior_bones
-from rigcli.skeleton.train import Example, load_examples, make_batch, settled
+from rigcli.skeleton.train import Example, load_examples, make_batch, validation
 from rigcli.skeleton.tokens import BINS, BOS, EOS, VOCAB_SIZE, decode, dequantize, encode, quantize, with_markers
 
 TINY = SkeletonModelConfig(width=64, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
@@ -106,6 +106,7 @@ def test_farthest_points_spread_over_the_cloud() -> None:
     assert spread > 2 * torch.pdist(cloud[0, :16]).min()
 
 
+@pytest.mark.slow
 @CONFIGS
 def test_tiny_model_overfits_one_skeleton(config: SkeletonModelConfig) -> None:
     torch.manual_seed(0)
@@ -159,16 +160,16 @@ def test_a_training_batch_moves_the_prior_with_the_shape() -> None:
     assert not torch.allclose(prior[0], prior[1])  # and the augmentation did move it
 
 
-def test_settled_targets_lie_on_the_priors_bones() -> None:
+def test_validation_scores_every_held_out_sample_once() -> None:
+    rng = np.random.default_rng(0)
+    cloud = np.hstack([rng.uniform(-0.5, 0.5, (200, 3)), np.tile([0.0, 1.0, 0.0], (200, 1))])
     skeleton = five_joints()
-    curve = Skeleton(skeleton.joints + [0.03, 0.0, 0.02], skeleton.parents, skeleton.names)  # beside the artist's
-    cloud = np.hstack([np.random.default_rng(0).uniform(-0.5, 0.5, (200, 3)), np.tile([0.0, 1.0, 0.0], (200, 1))])
-    example = settled(Example(cloud, skeleton, "five", prior_bones(curve, 4)))
-    assert example.uuid == "five" and len(example.skeleton) == 5
-    _, tokens, prior = make_batch([example], "spatial", 64, augmented=True)(torch.Generator().manual_seed(1), 3)
-    for row, bones in zip(tokens, prior):
-        joints, _ = decode([int(t) for t in row[1:] if t < 128])
-        assert point_segment_distances(joints, bones.reshape(-1, 2, 3).numpy()).max() < 0.5 * np.sqrt(3) / 128 + 1e-6
+    samples = [Example(cloud, Skeleton(skeleton.joints * (1 - 0.1 * i), skeleton.parents, skeleton.names), f"s{i}")
+               for i in range(6)]
+    torch.manual_seed(0)
+    model = SkeletonTransformer(TINY).eval()
+    loss = lambda chosen: validation(chosen, "spatial", 64, generated=0)(model)["loss"]
+    assert loss(samples) == pytest.approx(np.mean([loss([sample]) for sample in samples]), rel=1e-6)
 
 
 def test_a_guided_model_reads_the_prior_in_the_frame_of_its_points() -> None:
@@ -199,6 +200,7 @@ def test_side_by_side_decoding_matches_one_at_a_time() -> None:
         assert len(tokens) % 6 == 0 and 0 < len(tokens) <= 6 * TINY_GUIDED.max_bones and max(tokens) < 128
 
 
+@pytest.mark.slow
 def test_draws_that_end_early_leave_the_batch_without_disturbing_the_others() -> None:
     model, _ = load_model(skeleton_path("spatial"))
     mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "mannequin.obj")
@@ -274,6 +276,7 @@ def test_joints_settle_onto_the_nearest_point_of_the_curve_skeletons_bones() -> 
     assert np.allclose(settled, [[0, 0, -0.2], [0, 0, 0.4], [0.2, 0, 0], [0, 0, 0.01]])
 
 
+@pytest.mark.slow
 def test_a_raised_copy_gate_samples_joints_at_the_priors_bone_ends() -> None:
     torch.manual_seed(0)
     model = SkeletonTransformer(TINY_GUIDED).eval()
@@ -315,13 +318,19 @@ def test_prior_cache_is_read_by_sample_and_gains_the_samples_it_lacks(tmp_path: 
     assert sorted(torch.load(cache, weights_only=False)) == ["s0", "s1"]
 
 
+@pytest.mark.slow
 @requires_shared
-def test_the_shipped_model_finds_a_held_out_artists_skeleton() -> None:
-    # quaternius_Pug is one of data/train's models held out of training. `rig`'s default decoding
-    # scores CD-J2J 5.9 there, the geometric baseline 5.85; mixed-up frames or a broken vote land far off.
+def test_the_shipped_skeleton_of_a_held_out_artist_model_is_no_worse_than_the_baseline() -> None:
+    # quaternius_Pug is one of data/train's models held out of training. `rig`'s default skeleton
+    # (selector, 8 draws, vote) is a thinned, moved baseline: a little worse on CD-J2J there
+    # (6.08 against 5.85) with fewer joints (41 against 47), better on J2B and B2B (3.96 / 4.87
+    # against 4.23 / 5.28). Mixed-up frames, a broken selector or vote land far off all three.
     assert is_held_out("quaternius_Pug", 3)
     mesh = load_mesh(TRAIN / "quaternius_Pug.obj")
     truth, _ = read_rignet(TRAIN / "quaternius_Pug_rig.txt")
-    model, ordering = load_model(skeleton_path("spatial"))
-    skeleton = generate_skeleton(mesh, model, ordering, draws=DRAWS)
-    assert skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))["cd_j2j"] < 7.0
+    cube = UnitCube.fit(mesh.vertices)
+    shipped, baseline = (Rigger(generator=generator).skeleton(mesh) for generator in ("transformer", "geometric"))
+    ours, theirs = skeleton_metrics(shipped, truth, cube), skeleton_metrics(baseline, truth, cube)
+    assert len(shipped) <= len(baseline)
+    assert ours["cd_j2j"] < theirs["cd_j2j"] + 0.5
+    assert ours["cd_j2b"] < theirs["cd_j2b"] + 0.1 and ours["cd_b2b"] < theirs["cd_b2b"] + 0.1

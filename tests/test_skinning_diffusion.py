@@ -89,6 +89,7 @@ def test_unused_joint_slots_change_nothing() -> None:
     torch.testing.assert_close(run(5), run(16), atol=1e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_tiny_model_overfits_one_rig() -> None:
     sample = unit_cube_sample(generate(3, "humanoid").rig, "one", "humanoid")
     example = skin_example(sample)
@@ -102,7 +103,7 @@ def test_tiny_model_overfits_one_rig() -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    scores = validation([example], schedule, TINY, queries=1024)(model.eval())
+    scores = validation([example], TINY, queries=1024)(model.eval())
     assert scores["l1"] < 0.85 * scores["prior_l1"], scores
 
 
@@ -118,6 +119,7 @@ def test_candidates_are_the_prior_joints_with_their_parents_and_children() -> No
     assert torch.equal(candidate_joints(prior, parents), expected)
 
 
+@pytest.mark.slow
 def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() -> None:
     mesh = load_mesh(EXAMPLES / "mannequin.obj")
     skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
@@ -134,6 +136,7 @@ def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() 
     assert diffusion_weights(mesh, skeleton, prior, small) is prior
 
 
+@pytest.mark.slow
 def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_model(
         monkeypatch: pytest.MonkeyPatch) -> None:
     mannequin = load_mesh(EXAMPLES / "mannequin.obj")
@@ -155,6 +158,7 @@ def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_mode
         assert np.abs(alone - prior).sum(axis=1).mean() > 0.02
 
 
+@pytest.mark.slow
 @requires_shared
 def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
     # A 13-part robot from the test set, never trained on: the prior's L1 there is 1.44, the worst but two.
@@ -189,3 +193,15 @@ def test_part_features_reach_the_output_but_not_before_training() -> None:
     torch.testing.assert_close(outputs(fresh, 1.0), outputs(fresh, 0.1))
     trained = scrambled(TINY)
     assert (outputs(trained, 1.0) - outputs(trained, 0.1)).abs().max() > 1e-3
+
+
+def test_the_schedule_travels_with_the_checkpoint_and_old_files_get_the_default(tmp_path: Path) -> None:
+    model = SkinningDenoiser(TINY, DDPMSchedule(steps=200, beta_end=0.03))
+    config = {"kind": "skinning", **TINY.to_dict()}
+    torch.save({"model": model.state_dict(), "model_config": {**config, "schedule": model.schedule.to_dict()}},
+               tmp_path / "new.pt")
+    torch.save({"model": model.state_dict(), "model_config": config}, tmp_path / "old.pt")
+    loaded = load_denoiser(tmp_path / "new.pt").schedule
+    assert loaded.to_dict() == {"steps": 200, "beta_start": 1e-4, "beta_end": 0.03}
+    assert torch.equal(loaded.alphas_cumprod, model.schedule.alphas_cumprod)
+    assert load_denoiser(tmp_path / "old.pt").schedule.to_dict() == DDPMSchedule().to_dict()

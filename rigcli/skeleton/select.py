@@ -1,9 +1,9 @@
 """Which of the curve skeleton's joints an artist would keep: a small learned selector.
 
 The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
-runs long: about 40 joints where artists place 21. Keeping only its joints that lie near an
-artist's joint would score CD-J2J 4.5 rather than 5.5 on data/rigged (weights/README.md), and the
-skeleton transformer, trained on two cores, does not learn that choice. This model learns it
+runs long: about twice as many joints as artists place. Keeping only its joints that lie near an
+artist's joint would score far better (weights/README.md), and the skeleton transformer, trained
+on two cores, does not learn that choice. This model learns it
 directly: a few self-attention layers over the curve skeleton's joints, each described by where it
 is and by what the shape and the curve look like around it, say which joints to keep and how far
 to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
@@ -43,9 +43,9 @@ class SelectorConfig(ModelConfig):
     # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins),
     # and is moved at most this far along each axis.
     reach: float = 0.0625
-    # Joints whose probability is above this are kept; `rig-train export --threshold` sets the
-    # one chosen on held-out artist rigs once a model is trained.
-    threshold: float = 0.2
+    # Joints whose probability is above this are kept: the one that ships, so training validates
+    # with it; `rig-train export --threshold` sets another chosen on held-out artist rigs.
+    threshold: float = 0.05
 
 
 class JointSelector(nn.Module):
@@ -136,8 +136,9 @@ def predict(model: JointSelector, positions: np.ndarray, patches: np.ndarray,
             features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """`(J,)` how likely the model thinks each joint of one curve is to be kept, and `(J,3)` how it
     would move each, from the joints' positions about the cloud's centroid, patches and features."""
-    logits, moves = model(*pad([[positions], [patches], [features]]))
-    return torch.sigmoid(logits)[0].numpy(), moves[0].double().numpy()
+    device = next(model.parameters()).device
+    logits, moves = model(*(t.to(device) for t in pad([[positions], [patches], [features]])))
+    return torch.sigmoid(logits)[0].cpu().numpy(), moves[0].double().cpu().numpy()
 
 
 def keep_mask(probabilities: np.ndarray, threshold: float) -> np.ndarray:
