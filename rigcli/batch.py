@@ -11,18 +11,21 @@ from __future__ import annotations
 import json
 import logging
 import time
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
 from rigcli.errors import RigcliError
-from rigcli.export.formats import write_rig
-from rigcli.io.atomic import atomic_output, leftover_temporaries
+from rigcli.export.formats import is_whole, write_rig
+from rigcli.io.atomic import all_or_none, atomic_output, identities, leftover_temporaries
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import SAMPLES, ModelMissing, Rigger
+
+log = logging.getLogger("rigcli")
 
 OK, SKIPPED, FAILED, TIMEOUT = "ok", "skipped", "failed", "timeout"
 STATUSES = (OK, SKIPPED, FAILED, TIMEOUT)
@@ -35,6 +38,7 @@ class Task:
     source: Path
     outputs: tuple[Path, ...]
     skeleton: Path | None = None  # a given RigNet skeleton; None: the model generates one
+    stale: tuple[Path, ...] = ()  # outputs that exist but are not whole, so the file is rigged again
 
 
 @dataclass(frozen=True)
@@ -101,24 +105,35 @@ def plan(
 def triage(tasks: Iterable[Task], skip_existing: bool) -> tuple[list[Task], list[Result]]:
     """The tasks to run, and the results of those that need no run.
 
-    An input whose outputs an earlier one already writes (a.obj and a.fbx both make a.glb) fails;
-    with `skip_existing`, one whose outputs all exist is skipped. Temporary files that killed writers
-    left beside the outputs are removed.
+    An input whose outputs would overwrite an input, or that an earlier one already writes (a.obj
+    and a.fbx both make a.glb), fails; with `skip_existing`, one whose outputs all exist and are
+    whole is skipped, and one with an output that is not whole is rigged again. Temporary files that
+    killed writers left beside the outputs are removed.
     """
+    tasks = list(tasks)
+    inputs = {key: path for task in tasks for path in (task.source, task.skeleton) if path is not None
+              for key in identities(path)}
     writers: dict[Path, Path] = {}
     todo, settled = [], []
     for task in tasks:
+        source = next((inputs[key] for path in task.outputs for key in identities(path) if key in inputs), None)
         other = next((writers[path] for path in task.outputs if path in writers), None)
+        if source is not None:
+            error = f"an output would overwrite the input {source}; choose another output folder"
+            settled.append(Result(task.source, FAILED, error=error))
+            continue
         if other is not None:
             error = f"{other.name} makes the same {task.outputs[0].name}; rename one of them"
             settled.append(Result(task.source, FAILED, error=error))
             continue
         writers.update(dict.fromkeys(task.outputs, task.source))
         remove_temporaries(task)
-        if skip_existing and all(path.is_file() for path in task.outputs):
+        existing = [path for path in task.outputs if path.is_file()] if skip_existing else []
+        stale = tuple(path for path in existing if not is_whole(path))
+        if existing and len(existing) == len(task.outputs) and not stale:
             settled.append(Result(task.source, SKIPPED, outputs=task.outputs))
         else:
-            todo.append(task)
+            todo.append(replace(task, stale=stale))
     return todo, settled
 
 
@@ -191,6 +206,7 @@ class Worker:
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)
         logger.propagate = False
+        warnings.simplefilter("ignore")  # libraries' warnings (numpy, trimesh) would garble the batch's screen
 
     def warm_up(self) -> Ready | Unavailable:
         """Load the models now, so that a file's timeout counts that file's work only."""
@@ -206,14 +222,17 @@ class Worker:
     def rig(self, task: Task) -> Result:
         """Rig `task`'s file into its outputs. A file that cannot be rigged gives a FAILED result, never an exception."""
         self.warnings.messages.clear()
+        for path in task.stale:
+            log.warning("%s existed but is incomplete or unreadable: rigged again", path)
         start = time.perf_counter()
         try:
             mesh = load_mesh(task.source)
             skeleton = read_rignet(task.skeleton)[0] if task.skeleton is not None else None
             rig = self.rigger.rig(mesh, skeleton)
-            for output in task.outputs:
-                output.parent.mkdir(parents=True, exist_ok=True)
-                write_rig(output, rig)
+            with all_or_none():  # a file's outputs appear together or not at all
+                for output in task.outputs:
+                    output.parent.mkdir(parents=True, exist_ok=True)
+                    write_rig(output, rig)
         except Exception as error:  # whatever one file does, the worker goes on to the next
             reason = str(error) if isinstance(error, RigcliError) else f"{type(error).__name__}: {error}"
             return Result(task.source, FAILED, time.perf_counter() - start, error=reason,

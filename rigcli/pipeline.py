@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -113,4 +114,10 @@ def check_overlap(mesh: Mesh, skeleton: Skeleton) -> None:
         raise RigcliError(
             f"{int(outside.sum())} of {len(skeleton)} joints lie far outside the mesh: "
             "is the skeleton in the same units and axes as the mesh?"
+        )
+    if outside.any():
+        far = [skeleton.names[j] for j in np.flatnonzero(outside)]
+        logging.getLogger("rigcli").warning(
+            "%d of %d joints lie far outside the mesh: %s", len(far), len(skeleton),
+            ", ".join(far[:10]) + (", ..." if len(far) > 10 else ""),
         )

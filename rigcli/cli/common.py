@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
 
 import click
 
@@ -34,6 +35,8 @@ def run(command: click.Command, args: list[str] | None = None) -> None:
     logger = logging.getLogger("rigcli")
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
+    # Libraries' warnings (numpy, trimesh) mean nothing to the user; rigcli's own go through the log.
+    warnings.simplefilter("ignore")
     try:
         code = command.main(args=args, prog_name=name, standalone_mode=False)
     except click.ClickException as error:

@@ -13,7 +13,7 @@ from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.export.formats import ANIMATED, SUFFIXES, check_output, write_rig
 from rigcli.export.preview import image_format, render_preview
-from rigcli.io.atomic import check_writable
+from rigcli.io.atomic import all_or_none, check_not_input, check_writable
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.pipeline import ModelMissing, Rigger, check_overlap
@@ -43,6 +43,7 @@ NAMINGS = ("generic", "mixamo")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 @rigger_options
+@all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
             ordering: str, seed: int, generator: str, samples: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:
@@ -59,6 +60,9 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     for path in (skeleton_only, preview):
         if path is not None:
             check_writable(path)
+    for path in (*outputs, skeleton_only, preview):
+        if path is not None:
+            check_not_input(path, (input_path, skeleton))
     if demo_animation and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
         log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()

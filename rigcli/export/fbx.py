@@ -21,7 +21,7 @@ from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
 from rigcli.export.animation import demo_clip
 from rigcli.export.fbx_binary import Node, encode_file
-from rigcli.export.glb import encode_image, unit_normals, vertex_colors
+from rigcli.export.glb import encode_image, image_key, unit_normals, vertex_colors
 from rigcli.io.atomic import atomic_output
 from rigcli.rig import Rig, Skeleton, top_k_weights
 
@@ -224,7 +224,7 @@ class Scene:
     connections: list[Node] = field(default_factory=list)
     counts: Counter = field(default_factory=Counter)
     ids: itertools.count = field(default_factory=lambda: itertools.count(1000))
-    textures: dict[int, np.int64] = field(default_factory=dict)
+    textures: dict[bytes | int, np.int64] = field(default_factory=dict)
 
     def add(
         self, kind: str, name: str, subclass: str, body: list[Node], name_class: str | None = None
@@ -386,7 +386,8 @@ class Scene:
 
     def texture(self, image: Image.Image) -> np.int64:
         """A Texture and its Video with the image file embedded (Content), made once per image."""
-        if id(image) not in self.textures:
+        key = image_key(image)
+        if key not in self.textures:
             payload, mime_type = encode_image(image)
             filename = f"texture{len(self.textures)}.{'jpg' if mime_type == 'image/jpeg' else 'png'}"
             video = self.add("Video", filename, "Clip", [
@@ -407,5 +408,5 @@ class Scene:
                 Node("RelativeFilename", [filename]),
             ])
             self.connect(video, texture)
-            self.textures[id(image)] = texture
-        return self.textures[id(image)]
+            self.textures[key] = texture
+        return self.textures[key]

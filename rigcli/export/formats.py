@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import json
 import os
+import struct
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse
 
-from rigcli.errors import RigcliError
+from rigcli.errors import InputError, RigcliError
+from rigcli.export.fbx_binary import FOOTER_MAGIC, HEADER
 from rigcli.export.glb import write_glb
 from rigcli.io.atomic import check_writable
-from rigcli.io.rignet import write_rignet
+from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.rig import Rig, top_k_weights
 
 # Each format by name, as the suffix that picks its writer.
@@ -40,6 +43,30 @@ def write_rig(path: str | os.PathLike, rig: Rig, *, max_influences: int = 4, dem
         write_fbx(path, rig, max_influences, demo_animation)
     else:
         write_rignet(path, rig.skeleton, strongest(rig.dense_weights(), max_influences))
+
+
+def is_whole(path: str | os.PathLike) -> bool:
+    """Whether `path` holds a whole rig file of the format its name ends in: a cheap look at the
+    GLB or FBX header and end, the glTF JSON, or the rig text's lines; never an exception."""
+    path = Path(path)
+    name = path.name.lower()
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(len(HEADER))
+            size = stream.seek(0, os.SEEK_END)
+            stream.seek(max(0, size - len(FOOTER_MAGIC)))
+            tail = stream.read()
+        if name.endswith(".glb"):
+            magic, version, length = struct.unpack("<4sII", head[:12])
+            return magic == b"glTF" and version == 2 and length == size
+        if name.endswith(".fbx"):
+            return head == HEADER and tail == FOOTER_MAGIC
+        if name.endswith(".gltf"):
+            document = json.loads(path.read_text(encoding="utf-8"))
+            return isinstance(document, dict) and "asset" in document
+        return len(read_rignet(path)[0]) > 0
+    except (OSError, struct.error, ValueError, TypeError, InputError):
+        return False
 
 
 def strongest(weights: np.ndarray, count: int) -> scipy.sparse.csr_matrix:

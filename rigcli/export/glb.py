@@ -17,6 +17,7 @@ from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
 from rigcli.export.animation import demo_clip
 from rigcli.io.atomic import atomic_output
+from rigcli.io.mesh import IMAGE_FILE
 from rigcli.rig import Rig, Skeleton, top_k_weights
 
 COMPONENT_TYPES = {
@@ -137,8 +138,23 @@ def vertex_colors(visual: trimesh.visual.base.Visuals) -> np.ndarray | None:
     return None if colors is None else np.asarray(colors)
 
 
+# The image files glTF carries, by their first bytes.
+MIME_TYPES = {b"\xff\xd8\xff": "image/jpeg", b"\x89PNG\r\n\x1a\n": "image/png"}
+
+
+def image_key(image: Image.Image) -> bytes | int:
+    """What tells images apart: the file an image was read from, so its copies are one image."""
+    return image.info.get(IMAGE_FILE) or id(image)
+
+
 def encode_image(image: Image.Image) -> tuple[bytes, str]:
-    """Image file bytes and MIME type: JPEGs stay JPEG (same quantization), everything else is PNG."""
+    """Image file bytes and MIME type: the file the image was read from when it is a JPEG or PNG,
+    else a JPEG kept at its quantization or a PNG."""
+    original = image.info.get(IMAGE_FILE)
+    if original is not None:
+        for magic, mime_type in MIME_TYPES.items():
+            if original.startswith(magic):
+                return original, mime_type
     stream = io.BytesIO()
     if image.format == "JPEG":
         image.save(stream, format="JPEG", quality="keep")
@@ -156,7 +172,7 @@ class Builder:
     gltf: pygltflib.GLTF2
     data: bytearray = field(default_factory=bytearray)
     materials: dict[int, int] = field(default_factory=dict)
-    textures: dict[int, int] = field(default_factory=dict)
+    textures: dict[bytes | int, int] = field(default_factory=dict)
 
     def view(self, payload: bytes, target: int | None = None) -> int:
         self.data += bytes(-len(self.data) % 4)
@@ -272,9 +288,10 @@ class Builder:
         """A texture reference of class `info`, adding the image to the buffer the first time it is seen."""
         if image is None:
             return None
-        if id(image) not in self.textures:
+        key = image_key(image)
+        if key not in self.textures:
             payload, mime_type = encode_image(image)
             self.gltf.images.append(pygltflib.Image(bufferView=self.view(payload), mimeType=mime_type))
             self.gltf.textures.append(pygltflib.Texture(source=len(self.gltf.images) - 1))
-            self.textures[id(image)] = len(self.gltf.textures) - 1
-        return info(index=self.textures[id(image)])
+            self.textures[key] = len(self.gltf.textures) - 1
+        return info(index=self.textures[key])

@@ -12,6 +12,7 @@ import io
 import logging
 import os
 import pickle
+import re
 import subprocess
 import sys
 import urllib.parse
@@ -31,6 +32,11 @@ log = logging.getLogger("rigcli")
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx")
 MAX_FACES = 5_000_000
 FLAT_RATIO = 1e-4
+# The `PIL.Image.info` key under which a texture keeps the bytes of the file it was read from, so a
+# writer embeds them unchanged; copies of an image lose its format but keep its info.
+IMAGE_FILE = "rigcli.file"
+# An OBJ face corner (vertex, texture or normal) numbered 0: OBJ counts from 1, and back from -1.
+OBJ_ZERO_INDEX = re.compile(rb"^[ \t]*f[ \t](?:[^\n]*?[ \t/])?[-+]?0+(?=[ \t/\r\n]|$)", re.MULTILINE)
 
 
 def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
@@ -56,6 +62,8 @@ def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
         elif extension in (".glb", ".gltf"):
             parts = read_gltf(path, bind_pose)
         else:
+            if extension == ".obj":
+                check_obj_indices(path)
             parts = read_trimesh_scene(path)
     except InputError:
         raise
@@ -66,14 +74,27 @@ def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
     return validated(Mesh.from_parts(parts, name=path.stem), path)
 
 
+def check_obj_indices(path: Path) -> None:
+    """trimesh takes a face index 0 as -1, the last vertex, and so rigs another mesh: refuse it."""
+    match = OBJ_ZERO_INDEX.search(path.read_bytes())
+    if match is not None:
+        line = match.string.count(b"\n", 0, match.start()) + 1
+        raise InputError(f"{path}:{line}: face index 0; OBJ indices start at 1 (negative ones count back from the last vertex)")
+
+
+def check_finite(vertices: np.ndarray, path: Path) -> None:
+    """Before any arithmetic on them, which would only spread the NaN."""
+    if not np.isfinite(vertices).all():
+        raise InputError(f"input {path} has vertex coordinates that are NaN or infinite")
+
+
 def validated(mesh: Mesh, path: Path) -> Mesh:
     """`mesh` unchanged, or `InputError` if nothing can be rigged on it."""
     if len(mesh.faces) == 0:
         raise InputError(f"input {path} has vertices but no faces: it is a point cloud, not a mesh")
     if len(mesh.faces) > MAX_FACES:
         raise InputError(f"input {path} has {len(mesh.faces):,} faces, more than the {MAX_FACES:,} supported")
-    if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"input {path} has vertex coordinates that are NaN or infinite")
+    check_finite(mesh.vertices, path)
     if mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices):
         raise InputError(f"input {path} has faces that refer to vertices that do not exist")
     extent = np.ptp(mesh.vertices, axis=0)
@@ -93,6 +114,7 @@ def read_trimesh_scene(path: Path) -> list[trimesh.Trimesh]:
     for node in scene.graph.nodes_geometry:
         matrix, name = scene.graph[node]
         geometry = scene.geometry[name]
+        check_finite(geometry.vertices, path)
         if isinstance(geometry, trimesh.Trimesh):
             parts.append(transformed(geometry, np.broadcast_to(matrix, (len(geometry.vertices), 4, 4))))
         elif isinstance(geometry, trimesh.PointCloud) and len(geometry.vertices):
@@ -104,6 +126,7 @@ def transformed(part: trimesh.Trimesh, matrices: np.ndarray) -> trimesh.Trimesh:
     """A copy of `part` with vertex i moved by `matrices[i]` (4,4): rigid placement or skinning."""
     linear, offset = matrices[:, :3, :3], matrices[:, :3, 3]
     vertices = np.einsum("vij,vj->vi", linear, part.vertices) + offset
+    keep_image_files(part.visual)
     faces = np.asarray(part.faces)
     if np.linalg.det(linear[0]) < 0 and (matrices == matrices[0]).all():
         faces = faces[:, ::-1]  # a mirroring placement turns faces inside out; keep them outward
@@ -113,6 +136,21 @@ def transformed(part: trimesh.Trimesh, matrices: np.ndarray) -> trimesh.Trimesh:
     return trimesh.Trimesh(
         vertices, faces, vertex_normals=normals, visual=part.visual.copy(), process=False
     )
+
+
+def material_images(material: object) -> list[PIL.Image.Image]:
+    """The texture images of a trimesh material (simple or PBR)."""
+    names = ("image", "baseColorTexture", "metallicRoughnessTexture", "normalTexture", "occlusionTexture",
+             "emissiveTexture")
+    return [image for name in names if isinstance(image := getattr(material, name, None), PIL.Image.Image)]
+
+
+def keep_image_files(visual: trimesh.visual.base.Visuals) -> None:
+    """Note in each texture the file it was decoded from (trimesh opens them from memory), before a copy loses it."""
+    for image in material_images(getattr(visual, "material", None)):
+        stream = getattr(image, "fp", None)
+        if IMAGE_FILE not in image.info and image.format in ("JPEG", "PNG") and isinstance(stream, io.BytesIO):
+            image.info[IMAGE_FILE] = stream.getvalue()
 
 
 # glTF: trimesh reads geometry and materials; the node and skin math is done here from the file.
@@ -143,6 +181,7 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
         raise InputError(f"cannot read {path}: its primitives do not match what trimesh loaded")
     by_mesh: dict[int, list[tuple[pygltflib.Primitive, trimesh.Trimesh]]] = {}
     for (index, primitive), geometry in zip(primitives, geometries):
+        check_finite(geometry.vertices, path)
         if isinstance(geometry, trimesh.Trimesh):
             by_mesh.setdefault(index, []).append((primitive, geometry))
 
@@ -260,8 +299,9 @@ def read_fbx(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
         [sys.executable, "-c", FBX_CHILD, str(path), "bind" if bind_pose else "saved"], capture_output=True
     )
     if child.returncode != 0:
-        reason = child.stderr.decode(errors="replace").strip().splitlines()
-        raise InputError(f"cannot read {path}: {reason[-1] if reason else 'the FBX reader crashed on it'}")
+        lines = child.stderr.decode(errors="replace").strip().splitlines()
+        reason = lines[-1].removeprefix("ufbx.").split(": ", 1)[-1] if lines else "the FBX reader crashed on it"
+        raise InputError(f"cannot read {path}: the file is unreadable or corrupt FBX ({reason})")
     parts, skinned = pickle.loads(child.stdout)
     if skinned:
         log.warning(
@@ -277,7 +317,10 @@ FBX_CHILD = "import sys; from rigcli.io.mesh import fbx_child; fbx_child(sys.arg
 def fbx_part(
     vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, color: np.ndarray, image: bytes | None
 ) -> trimesh.Trimesh:
-    texture = PIL.Image.open(io.BytesIO(image)) if image else None
+    texture = None
+    if image:
+        texture = PIL.Image.open(io.BytesIO(image))
+        texture.info[IMAGE_FILE] = image
     material = trimesh.visual.material.PBRMaterial(baseColorFactor=color, baseColorTexture=texture,
                                                     metallicFactor=0.0)  # FBX colours are dielectric
     visual = trimesh.visual.TextureVisuals(uv=uv, material=material)

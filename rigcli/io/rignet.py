@@ -12,6 +12,9 @@ from rigcli.errors import InputError, SkeletonError
 from rigcli.io.atomic import atomic_output
 from rigcli.rig import Skeleton
 
+# The line kinds that hold names, with their word count: more words means a name with a space.
+NAME_WORDS = {"joints": 5, "root": 2, "hier": 3}
+
 
 def read_rignet(
     path: str | os.PathLike, vertex_count: int | None = None
@@ -22,7 +25,8 @@ def read_rignet(
     """
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+        # utf-8-sig: a byte-order mark, as some Windows editors write, is not part of the first line
+        lines = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
     except OSError as error:
         raise InputError(f"cannot read rig file {path}: {error.strerror or error}") from error
 
@@ -48,6 +52,8 @@ def read_rignet(
                 if vertex < 0:
                     raise ValueError("negative vertex index")
                 skin.extend((vertex, name, float(w)) for name, w in zip(words[2::2], words[3::2]))
+            elif len(words) > NAME_WORDS.get(words[0], len(words)):
+                raise ValueError(f"{line.strip()[:60]!r}: joint names cannot contain spaces")
             else:
                 raise ValueError(f"unexpected line {line.strip()[:60]!r}")
         except ValueError as error:
@@ -72,6 +78,7 @@ def read_rignet(
         if parents[index[roots[0]]] != -1:
             raise SkeletonError(f"root {roots[0]!r} has a parent")
         skeleton = Skeleton(np.array([positions[n] for n in names]), parents, names)
+        check_spread(skeleton)
     except SkeletonError as error:
         raise InputError(f"{path}: invalid skeleton: {error}") from None
 
@@ -95,14 +102,32 @@ def read_rignet(
     return skeleton, scipy.sparse.diags(1.0 / total) @ weights
 
 
+def check_spread(skeleton: Skeleton) -> None:
+    """`SkeletonError` when most bones have zero length: joints that coincide, as when a small model
+    was written with too few decimals. Artist skeletons have a few such bones, never most."""
+    bones = skeleton.bones
+    if not len(bones):
+        return
+    zero = int((skeleton.joints[bones[:, 0]] == skeleton.joints[bones[:, 1]]).all(axis=1).sum())
+    if 2 * zero > len(bones):
+        raise SkeletonError(
+            f"{zero} of {len(bones)} bones have zero length (their joints coincide); "
+            "was the file written with too few decimals for the model's size?"
+        )
+
+
 def write_rignet(
     path: str | os.PathLike,
     skeleton: Skeleton,
     weights: np.ndarray | scipy.sparse.spmatrix | None = None,
     threshold: float = 1e-6,
 ) -> None:
-    """Write the skeleton (and weights above `threshold`) atomically in RigNet's format."""
-    lines = [f"joints {n} {x:.6f} {y:.6f} {z:.6f}" for n, (x, y, z) in zip(skeleton.names, skeleton.joints)]
+    """Write the skeleton (and weights above `threshold`) atomically in RigNet's format.
+
+    Joint coordinates are written as the shortest decimals that read back to the same floats, so a
+    model of any size round-trips exactly.
+    """
+    lines = [f"joints {n} " + " ".join(map(repr, map(float, joint))) for n, joint in zip(skeleton.names, skeleton.joints)]
     lines.append(f"root {skeleton.names[skeleton.root]}")
     lines += [f"hier {skeleton.names[p]} {skeleton.names[c]}" for p, c in skeleton.bones]
     if weights is not None:
