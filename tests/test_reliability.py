@@ -146,12 +146,13 @@ def test_obj_face_index_zero_is_refused(tmp_path: Path) -> None:
 # 5. NaN coordinates.
 
 
-def test_nan_input_is_one_line_without_library_warnings(tmp_path: Path) -> None:
-    nan = tmp_path / "nan.obj"
-    nan.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 2 4\nf 2 3 4\n")
-    result = run_module("rigcli.cli.rig", nan, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "o.glb")
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_nan_input_is_one_line_without_library_warnings(tmp_path: Path, value: str) -> None:
+    bad = tmp_path / f"{value}.obj"
+    bad.write_text(f"v 0 0 0\nv 1 0 0\nv {value} 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1 2 4\nf 2 3 4\n")
+    result = run_module("rigcli.cli.rig", bad, "--skeleton", MANNEQUIN_RIG, "-o", tmp_path / "o.glb")
     assert result.returncode == 1
-    assert result.stderr.strip().splitlines() == [f"rig: error: input {nan} has vertex coordinates that are NaN or infinite"]
+    assert result.stderr.strip().splitlines() == [f"rig: error: input {bad} has vertex coordinates that are NaN or infinite"]
 
 
 # 6. Skeleton files.
