@@ -46,7 +46,7 @@ def run(command: click.Command, args: list[str] | None = None) -> None:
         click.echo(f"{name}: interrupted", err=True)
         code = 130
     except RigcliError as error:
-        click.echo(f"{name}: error: {error}", err=True)
+        click.echo(f"{name}: error: {' '.join(str(error).splitlines())}", err=True)
         code = EXIT_USER_ERROR
     except KeyboardInterrupt:
         click.echo(f"{name}: interrupted", err=True)

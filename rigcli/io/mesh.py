@@ -67,7 +67,8 @@ def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
     except InputError:
         raise
     except Exception as error:  # loaders raise anything on a corrupt file
-        raise InputError(f"cannot read {path}: the file is unreadable or corrupt ({error})") from error
+        reason = str(error) or type(error).__name__
+        raise InputError(f"cannot read {path}: the file is unreadable or corrupt ({reason})") from error
     if not sum(len(part.vertices) for part in parts):
         raise InputError(f"input {path} contains no vertices (is it really a {path.suffix} mesh?)")
     return validated(Mesh.from_parts(parts, name=path.stem), path)
@@ -167,6 +168,8 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
     A skinned mesh node's own transform is ignored, as the glTF spec says; its vertices are either
     kept as stored (`bind_pose`) or linear-blend skinned with the saved joint node transforms.
     """
+    if path.suffix.lower() == ".glb":
+        check_glb_chunks(path)
     gltf = pygltflib.GLTF2().load(str(path))
     warn_missing_images(gltf, path)
     geometries = list(trimesh.load(path, process=False, force="scene").geometry.values())
@@ -204,6 +207,22 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
             path.name, len(gltf.skins), len(gltf.animations), "bind pose" if bind_pose else "saved pose",
         )
     return parts
+
+
+def check_glb_chunks(path: Path) -> None:
+    """Readers allocate what a GLB chunk header claims, so a corrupt length could ask for gigabytes: check each fits."""
+    size = path.stat().st_size
+    with path.open("rb") as stream:
+        header = stream.read(12)
+        if len(header) < 12 or header[:4] != b"glTF":
+            raise InputError(f"cannot read {path}: the file is unreadable or corrupt (no GLB header)")
+        offset = 12
+        while offset < size:
+            chunk = stream.read(8)
+            length = int.from_bytes(chunk[:4], "little")
+            if len(chunk) < 8 or offset + 8 + length > size:
+                raise InputError(f"cannot read {path}: the file is unreadable or corrupt (a GLB chunk runs past its end)")
+            offset = stream.seek(length, os.SEEK_CUR)
 
 
 def node_world_matrices(gltf: pygltflib.GLTF2) -> dict[int, np.ndarray]:
