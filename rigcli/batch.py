@@ -2,8 +2,9 @@
 
 Each worker keeps one `Rigger`, so its models load once. A file that fails, takes longer than the
 timeout or kills its worker is recorded and the batch goes on; a hung or dead worker is replaced.
-Writers go through `atomic_output`, so an output that exists is whole: that is what `skip_existing`
-trusts, and the temporary files a killed writer leaves behind are removed, never taken as done.
+Writers go through `atomic_output`, so a file's outputs appear whole and together; `skip_existing`
+still checks each existing one (`is_whole`), since a file can be damaged or foreign, and the
+temporary files a killed writer leaves behind are removed, never taken as done.
 """
 
 from __future__ import annotations

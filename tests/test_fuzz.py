@@ -193,8 +193,8 @@ def test_damaged_files_give_a_result_or_one_clean_line(tmp_path: Path, capsys: p
                 with time_limit(CASE_SECONDS):
                     reader(path)()
             except RigcliError as error:
-                if not str(error).strip():
-                    problems.append(f"{name}: an error that says nothing: {error!r}")
+                if not str(error).strip() or str(error).endswith("()"):
+                    problems.append(f"{name}: an error that gives no reason: {error!r}")
                 refused.append(path.rename(kept / name))
             except Exception as error:  # what the test is for: any other exception is a reader defect
                 problems.append(f"{name}: {type(error).__name__}: {error}")

@@ -56,7 +56,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Use the given skeletons in this folder, mirroring IN_DIR (a/b_rig.txt for a/b.obj), "
                    "instead of generating them.")
 @click.option("--recursive", is_flag=True, help="Also rig the meshes in IN_DIR's subfolders.")
-@click.option("--skip-existing", is_flag=True, help="Skip files whose outputs all exist (resume a batch).")
+@click.option("--skip-existing", is_flag=True, help="Skip files whose outputs all exist and are whole (resume a batch).")
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Seconds one file may take; then its worker is stopped and replaced.")
 @click.option("--report", type=click.Path(path_type=Path), help="Write a JSON report of every file here.")
