@@ -79,7 +79,9 @@ def check_obj_indices(path: Path) -> None:
     match = OBJ_ZERO_INDEX.search(path.read_bytes())
     if match is not None:
         line = match.string.count(b"\n", 0, match.start()) + 1
-        raise InputError(f"{path}:{line}: face index 0; OBJ indices start at 1 (negative ones count back from the last vertex)")
+        raise InputError(
+            f"{path}:{line}: face index 0; OBJ indices start at 1 (negative ones count back from the last vertex)"
+        )
 
 
 def check_finite(vertices: np.ndarray, path: Path) -> None:
@@ -221,7 +223,7 @@ def check_glb_chunks(path: Path) -> None:
             chunk = stream.read(8)
             length = int.from_bytes(chunk[:4], "little")
             if len(chunk) < 8 or offset + 8 + length > size:
-                raise InputError(f"cannot read {path}: the file is unreadable or corrupt (a GLB chunk runs past its end)")
+                raise InputError(f"cannot read {path}: the file is unreadable or corrupt (a GLB chunk overruns it)")
             offset = stream.seek(length, os.SEEK_CUR)
 
 

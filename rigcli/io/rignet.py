@@ -127,7 +127,8 @@ def write_rignet(
     Joint coordinates are written as the shortest decimals that read back to the same floats, so a
     model of any size round-trips exactly.
     """
-    lines = [f"joints {n} " + " ".join(map(repr, map(float, joint))) for n, joint in zip(skeleton.names, skeleton.joints)]
+    lines = [f"joints {name} " + " ".join(map(repr, map(float, joint)))
+             for name, joint in zip(skeleton.names, skeleton.joints)]
     lines.append(f"root {skeleton.names[skeleton.root]}")
     lines += [f"hier {skeleton.names[p]} {skeleton.names[c]}" for p, c in skeleton.bones]
     if weights is not None:
