@@ -241,6 +241,7 @@ def test_cesium_man_keeps_its_one_jpeg(tmp_path: Path) -> None:
     write_rig(tmp_path / "man.fbx", rig)
     assert glb_images(tmp_path / "man.glb") == [original]
     assert fbx_images(tmp_path / "man.fbx") == [original[1]]
+    assert (tmp_path / "man.fbx").read_bytes().count(original[1]) == 1
 
 
 def jpeg(color: tuple[int, int, int]) -> bytes:
@@ -271,3 +272,4 @@ def test_two_materials_share_their_images_and_keep_their_bytes(tmp_path: Path) -
     assert sorted(data for _, data in written) == originals
     assert {mime for mime, _ in written} == {"image/jpeg"}
     assert fbx_images(tmp_path / "rigged.fbx") == originals
+    assert [(tmp_path / "rigged.fbx").read_bytes().count(data) for data in originals] == [1, 1]  # each once
