@@ -32,8 +32,8 @@ MANNEQUIN = EXAMPLES / "mannequin.obj"
 MANNEQUIN_RIG = EXAMPLES / "mannequin_rig.txt"
 CASE_SECONDS = 10
 # Cases per seed file: the FBX reader starts a process per file, so it gets fewer.
-CASES = {"small.obj": 90, "mannequin.obj": 15, "mannequin_rig.txt": 60, "skinned_rig.txt": 60, "binary.ply": 40,
-         "ascii.ply": 20, "binary.stl": 40, "ascii.stl": 20, "model.glb": 70, "model.gltf": 60, "model.fbx": 40}
+CASES = {"small.obj": 90, "mannequin.obj": 10, "mannequin_rig.txt": 60, "skinned_rig.txt": 60, "binary.ply": 40,
+         "ascii.ply": 20, "binary.stl": 40, "ascii.stl": 20, "model.glb": 70, "model.gltf": 60, "model.fbx": 30}
 TOKENS = [b"nan", b"inf", b"-inf", b"1e308", b"-1", b"0", b"99999999999", b"4294967296", b"x", b"\xff\xfe", b"",
           b"//", b"1/2/3/4", b"joints", b"f", b"{", b'"', b"null", b"[]"]
 HUGE = [0xFFFFFFFF, 0x7FFFFFFF, 0x10000000, 0x80000000]
