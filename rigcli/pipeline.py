@@ -142,3 +142,9 @@ def check_overlap(mesh: Mesh, skeleton: Skeleton) -> None:
             f"{int(outside.sum())} of {len(skeleton)} joints lie far outside the mesh: "
             "is the skeleton in the same units and axes as the mesh?"
         )
+    if outside.any():
+        far = [skeleton.names[j] for j in np.flatnonzero(outside)]
+        log.warning(
+            "%d of %d joints lie far outside the mesh: %s", len(far), len(skeleton),
+            ", ".join(far[:10]) + (", ..." if len(far) > 10 else ""),
+        )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
 
 import click
 
@@ -34,6 +35,8 @@ def run(command: click.Command, args: list[str] | None = None) -> None:
     logger = logging.getLogger("rigcli")
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
+    # Libraries' warnings (numpy, trimesh) mean nothing to the user; rigcli's own go through the log.
+    warnings.simplefilter("ignore")
     try:
         code = command.main(args=args, prog_name=name, standalone_mode=False)
     except click.ClickException as error:
@@ -43,7 +46,7 @@ def run(command: click.Command, args: list[str] | None = None) -> None:
         click.echo(f"{name}: interrupted", err=True)
         code = 130
     except RigcliError as error:
-        click.echo(f"{name}: error: {error}", err=True)
+        click.echo(f"{name}: error: {' '.join(str(error).splitlines())}", err=True)
         code = EXIT_USER_ERROR
     except KeyboardInterrupt:
         click.echo(f"{name}: interrupted", err=True)

@@ -12,6 +12,7 @@ import io
 import logging
 import os
 import pickle
+import re
 import subprocess
 import sys
 import urllib.parse
@@ -21,7 +22,6 @@ import numpy as np
 import PIL.Image
 import pygltflib
 import trimesh
-import ufbx
 
 from rigcli.errors import InputError
 from rigcli.rig import Mesh
@@ -31,6 +31,11 @@ log = logging.getLogger("rigcli")
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx")
 MAX_FACES = 5_000_000
 FLAT_RATIO = 1e-4
+# The `PIL.Image.info` key under which a texture keeps the bytes of the file it was read from, so a
+# writer embeds them unchanged; copies of an image lose its format but keep its info.
+IMAGE_FILE = "rigcli.file"
+# An OBJ face corner (vertex, texture or normal) numbered 0: OBJ counts from 1, and back from -1.
+OBJ_ZERO_INDEX = re.compile(rb"^[ \t]*f[ \t](?:[^\n]*?[ \t/])?[-+]?0+(?=[ \t/\r\n]|$)", re.MULTILINE)
 
 
 def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
@@ -56,14 +61,33 @@ def load_mesh(path: str | os.PathLike, bind_pose: bool = False) -> Mesh:
         elif extension in (".glb", ".gltf"):
             parts = read_gltf(path, bind_pose)
         else:
+            if extension == ".obj":
+                check_obj_indices(path)
             parts = read_trimesh_scene(path)
     except InputError:
         raise
     except Exception as error:  # loaders raise anything on a corrupt file
-        raise InputError(f"cannot read {path}: the file is unreadable or corrupt ({error})") from error
+        reason = str(error) or type(error).__name__
+        raise InputError(f"cannot read {path}: the file is unreadable or corrupt ({reason})") from error
     if not sum(len(part.vertices) for part in parts):
         raise InputError(f"input {path} contains no vertices (is it really a {path.suffix} mesh?)")
     return validated(Mesh.from_parts(parts, name=path.stem), path)
+
+
+def check_obj_indices(path: Path) -> None:
+    """trimesh takes a face index 0 as -1, the last vertex, and so rigs another mesh: refuse it."""
+    match = OBJ_ZERO_INDEX.search(path.read_bytes())
+    if match is not None:
+        line = match.string.count(b"\n", 0, match.start()) + 1
+        raise InputError(
+            f"{path}:{line}: face index 0; OBJ indices start at 1 (negative ones count back from the last vertex)"
+        )
+
+
+def check_finite(vertices: np.ndarray, path: Path) -> None:
+    """Before any arithmetic on them, which would only spread the NaN."""
+    if not np.isfinite(vertices).all():
+        raise InputError(f"input {path} has vertex coordinates that are NaN or infinite")
 
 
 def validated(mesh: Mesh, path: Path) -> Mesh:
@@ -72,8 +96,7 @@ def validated(mesh: Mesh, path: Path) -> Mesh:
         raise InputError(f"input {path} has vertices but no faces: it is a point cloud, not a mesh")
     if len(mesh.faces) > MAX_FACES:
         raise InputError(f"input {path} has {len(mesh.faces):,} faces, more than the {MAX_FACES:,} supported")
-    if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"input {path} has vertex coordinates that are NaN or infinite")
+    check_finite(mesh.vertices, path)
     if mesh.faces.min() < 0 or mesh.faces.max() >= len(mesh.vertices):
         raise InputError(f"input {path} has faces that refer to vertices that do not exist")
     extent = np.ptp(mesh.vertices, axis=0)
@@ -93,6 +116,7 @@ def read_trimesh_scene(path: Path) -> list[trimesh.Trimesh]:
     for node in scene.graph.nodes_geometry:
         matrix, name = scene.graph[node]
         geometry = scene.geometry[name]
+        check_finite(geometry.vertices, path)
         if isinstance(geometry, trimesh.Trimesh):
             parts.append(transformed(geometry, np.broadcast_to(matrix, (len(geometry.vertices), 4, 4))))
         elif isinstance(geometry, trimesh.PointCloud) and len(geometry.vertices):
@@ -104,6 +128,7 @@ def transformed(part: trimesh.Trimesh, matrices: np.ndarray) -> trimesh.Trimesh:
     """A copy of `part` with vertex i moved by `matrices[i]` (4,4): rigid placement or skinning."""
     linear, offset = matrices[:, :3, :3], matrices[:, :3, 3]
     vertices = np.einsum("vij,vj->vi", linear, part.vertices) + offset
+    keep_image_files(part.visual)
     faces = np.asarray(part.faces)
     if np.linalg.det(linear[0]) < 0 and (matrices == matrices[0]).all():
         faces = faces[:, ::-1]  # a mirroring placement turns faces inside out; keep them outward
@@ -113,6 +138,21 @@ def transformed(part: trimesh.Trimesh, matrices: np.ndarray) -> trimesh.Trimesh:
     return trimesh.Trimesh(
         vertices, faces, vertex_normals=normals, visual=part.visual.copy(), process=False
     )
+
+
+def material_images(material: object) -> list[PIL.Image.Image]:
+    """The texture images of a trimesh material (simple or PBR)."""
+    names = ("image", "baseColorTexture", "metallicRoughnessTexture", "normalTexture", "occlusionTexture",
+             "emissiveTexture")
+    return [image for name in names if isinstance(image := getattr(material, name, None), PIL.Image.Image)]
+
+
+def keep_image_files(visual: trimesh.visual.base.Visuals) -> None:
+    """Note in each texture the file it was decoded from (trimesh opens them from memory), before a copy loses it."""
+    for image in material_images(getattr(visual, "material", None)):
+        stream = getattr(image, "fp", None)
+        if IMAGE_FILE not in image.info and image.format in ("JPEG", "PNG") and isinstance(stream, io.BytesIO):
+            image.info[IMAGE_FILE] = stream.getvalue()
 
 
 # glTF: trimesh reads geometry and materials; the node and skin math is done here from the file.
@@ -130,6 +170,8 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
     A skinned mesh node's own transform is ignored, as the glTF spec says; its vertices are either
     kept as stored (`bind_pose`) or linear-blend skinned with the saved joint node transforms.
     """
+    if path.suffix.lower() == ".glb":
+        check_glb_chunks(path)
     gltf = pygltflib.GLTF2().load(str(path))
     warn_missing_images(gltf, path)
     geometries = list(trimesh.load(path, process=False, force="scene").geometry.values())
@@ -143,6 +185,7 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
         raise InputError(f"cannot read {path}: its primitives do not match what trimesh loaded")
     by_mesh: dict[int, list[tuple[pygltflib.Primitive, trimesh.Trimesh]]] = {}
     for (index, primitive), geometry in zip(primitives, geometries):
+        check_finite(geometry.vertices, path)
         if isinstance(geometry, trimesh.Trimesh):
             by_mesh.setdefault(index, []).append((primitive, geometry))
 
@@ -166,6 +209,22 @@ def read_gltf(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
             path.name, len(gltf.skins), len(gltf.animations), "bind pose" if bind_pose else "saved pose",
         )
     return parts
+
+
+def check_glb_chunks(path: Path) -> None:
+    """Readers allocate what a GLB chunk header claims, so a corrupt length could ask for gigabytes: check each fits."""
+    size = path.stat().st_size
+    with path.open("rb") as stream:
+        header = stream.read(12)
+        if len(header) < 12 or header[:4] != b"glTF":
+            raise InputError(f"cannot read {path}: the file is unreadable or corrupt (no GLB header)")
+        offset = 12
+        while offset < size:
+            chunk = stream.read(8)
+            length = int.from_bytes(chunk[:4], "little")
+            if len(chunk) < 8 or offset + 8 + length > size:
+                raise InputError(f"cannot read {path}: the file is unreadable or corrupt (a GLB chunk overruns it)")
+            offset = stream.seek(length, os.SEEK_CUR)
 
 
 def node_world_matrices(gltf: pygltflib.GLTF2) -> dict[int, np.ndarray]:
@@ -246,7 +305,7 @@ def buffer_bytes(gltf: pygltflib.GLTF2, buffer: pygltflib.Buffer, folder: Path) 
 
 
 # FBX: ufbx 0.0.5's bindings can crash the interpreter (freeing scenes, stale wrappers), so the file is
-# read in a child process that hands back plain arrays, and a crash there is only a failed read.
+# read in a child process (`fbx_child.py`) that hands back plain arrays, and a crash there is only a failed read.
 
 
 def read_fbx(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
@@ -257,11 +316,12 @@ def read_fbx(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
     Polygons are fan-triangulated; vertices are split only where UVs differ.
     """
     child = subprocess.run(
-        [sys.executable, "-c", FBX_CHILD, str(path), "bind" if bind_pose else "saved"], capture_output=True
+        [sys.executable, str(FBX_CHILD), str(path), "bind" if bind_pose else "saved"], capture_output=True
     )
     if child.returncode != 0:
-        reason = child.stderr.decode(errors="replace").strip().splitlines()
-        raise InputError(f"cannot read {path}: {reason[-1] if reason else 'the FBX reader crashed on it'}")
+        lines = child.stderr.decode(errors="replace").strip().splitlines()
+        reason = lines[-1].removeprefix("ufbx.").split(": ", 1)[-1] if lines else "the FBX reader crashed on it"
+        raise InputError(f"cannot read {path}: the file is unreadable or corrupt FBX ({reason})")
     parts, skinned = pickle.loads(child.stdout)
     if skinned:
         log.warning(
@@ -271,103 +331,18 @@ def read_fbx(path: Path, bind_pose: bool) -> list[trimesh.Trimesh]:
     return [fbx_part(**part) for part in parts]
 
 
-FBX_CHILD = "import sys; from rigcli.io.mesh import fbx_child; fbx_child(sys.argv[1], sys.argv[2] == 'bind')"
+# The child is a script that imports numpy and ufbx only, so it starts in a fraction of rigcli's import time.
+FBX_CHILD = Path(__file__).with_name("fbx_child.py")
 
 
 def fbx_part(
     vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, color: np.ndarray, image: bytes | None
 ) -> trimesh.Trimesh:
-    texture = PIL.Image.open(io.BytesIO(image)) if image else None
+    texture = None
+    if image:
+        texture = PIL.Image.open(io.BytesIO(image))
+        texture.info[IMAGE_FILE] = image
     material = trimesh.visual.material.PBRMaterial(baseColorFactor=color, baseColorTexture=texture,
                                                     metallicFactor=0.0)  # FBX colours are dielectric
     visual = trimesh.visual.TextureVisuals(uv=uv, material=material)
     return trimesh.Trimesh(vertices, faces, visual=visual, process=False)
-
-
-def fbx_child(path: str, bind_pose: bool) -> None:
-    """Runs in the child: pickles the scene's parts to stdout and exits without any cleanup.
-
-    ufbx 0.0.5 hands out its cached wrappers without taking a reference, so one reached twice (a
-    material shared by meshes) is freed while in use, and freeing the scene crashes; every wrapper
-    read is therefore kept in `held` and the process ends with `os._exit`, which frees nothing.
-    """
-    held: list = []
-
-    def hold(wrapper):
-        held.append(wrapper)
-        return wrapper
-
-    scene = ufbx.load_file(
-        path,
-        target_axes=ufbx.axes_right_handed_y_up,
-        target_unit_meters=1.0,
-        space_conversion=ufbx.SpaceConversion.ADJUST_TRANSFORMS,
-        evaluate_skinning=not bind_pose,
-    )
-    meshes = hold(scene.meshes)
-    parts, skinned = [], False
-    for mesh_index in range(len(meshes)):
-        mesh = hold(meshes[mesh_index])
-        rigged = len(hold(mesh.skin_deformers)) > 0
-        skinned |= rigged
-        posed = rigged and not bind_pose
-        position = hold(mesh.skinned_position if posed else mesh.vertex_position)
-        points = np.array(memoryview(hold(position.values)), np.float64)
-        corner_points = np.fromiter(hold(position.indices), np.int64)
-        uv_attribute = hold(mesh.vertex_uv)
-        uvs, corner_uvs = None, np.zeros_like(corner_points)
-        if uv_attribute.exists:
-            uvs = np.array(memoryview(hold(uv_attribute.values)), np.float64)
-            corner_uvs = np.fromiter(hold(uv_attribute.indices), np.int64)
-        triangles, polygon = fan_triangles(np.array(memoryview(hold(mesh.faces)), np.int64))
-        polygon_material = np.fromiter(hold(mesh.face_material), np.int64)
-        triangle_material = polygon_material[polygon] if len(polygon_material) else np.zeros(len(triangles), np.int64)
-        materials = hold(mesh.materials)
-        looks = [fbx_material(hold(materials[i]), hold, Path(path).parent) for i in range(len(materials))]
-        instances = hold(mesh.instances)
-        for instance_index in range(len(instances)):
-            to_world = hold(instances[instance_index]).geometry_to_world
-            matrix = np.array([to_world.c0, to_world.c1, to_world.c2, to_world.c3]).T
-            # evaluated skinning is already in world space unless ufbx says it is local
-            local = not posed or mesh.skinned_is_local
-            world = points @ matrix[:, :3].T + matrix[:, 3] if local else points
-            for material in np.unique(triangle_material):
-                corners = triangles[triangle_material == material].ravel()
-                keys, faces = np.unique(
-                    np.stack([corner_points[corners], corner_uvs[corners]], axis=1), axis=0, return_inverse=True
-                )
-                color, image = looks[material] if material < len(looks) else (np.ones(4), None)
-                parts.append({
-                    "vertices": world[keys[:, 0]],
-                    "faces": faces.reshape(-1, 3),
-                    "uv": uvs[keys[:, 1]] if uvs is not None else None,
-                    "color": color,
-                    "image": image,
-                })
-    sys.stdout.buffer.write(pickle.dumps((parts, skinned)))
-    sys.stdout.flush()
-    os._exit(0)
-
-
-def fan_triangles(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Corner indices (T,3) of each polygon `(first corner, corner count)` split as a fan, and the polygon of each."""
-    first, count = faces[:, 0], faces[:, 1]
-    fans = (count - 2).clip(min=0)
-    polygon = np.repeat(np.arange(len(faces)), fans)
-    step = np.arange(len(polygon)) - np.repeat(np.cumsum(fans) - fans, fans) + 1
-    start = first[polygon]
-    return np.stack([start, start + step, start + step + 1], axis=1), polygon
-
-
-def fbx_material(material: ufbx.Material, hold, folder: Path) -> tuple[np.ndarray, bytes | None]:
-    """Base colour RGBA and the base colour texture's image bytes (embedded, or the file it names)."""
-    base = hold(hold(material.pbr).base_color)
-    value = base.value_vec4
-    texture = hold(base.texture)
-    image = None
-    if texture is not None:
-        image = texture.content or None
-        for name in (texture.absolute_filename, texture.relative_filename):
-            if image is None and name and (folder / name).is_file():
-                image = (folder / name).read_bytes()
-    return np.array(value), image
