@@ -26,7 +26,7 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN = EXAMPLES / "mannequin.obj"
 MANNEQUIN_RIG = EXAMPLES / "mannequin_rig.txt"
-WEIGHTS = Path(__file__).resolve().parents[1] / "weights"
+ROOT = Path(__file__).resolve().parents[1]
 
 BROKEN = {
     "empty.obj": ("", "no vertices"),
@@ -233,7 +233,7 @@ def test_an_interrupted_batch_leaves_no_partial_output_and_resumes(tmp_path: Pat
 def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
     # A checkout whose weights/ folder is empty: the package copied beside one, run from there.
     checkout = tmp_path / "checkout"
-    shutil.copytree(WEIGHTS.parent / "rigcli", checkout / "rigcli", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "rigcli", checkout / "rigcli", ignore=shutil.ignore_patterns("__pycache__"))
     (checkout / "weights").mkdir()
     inputs, skeletons = models(tmp_path, ["a.obj"])
     result = rig_batch(inputs, "-o", tmp_path / "out", "--skeletons", skeletons, "--skinning", "diffusion",

@@ -15,6 +15,7 @@ from rigcli.data.synth.generate import generate
 from rigcli.eval.skinning import skinning_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.models import skinning_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh
 from rigcli.skinning.diffusion import DDPMSchedule
@@ -163,7 +164,7 @@ def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
     prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
     cube = UnitCube.fit(mesh.vertices)
     before = skinning_metrics(prior, truth, skeleton, mesh.vertices, cube)
-    after = skinning_metrics(diffusion_weights(mesh, skeleton, prior, load_denoiser()), truth, skeleton,
+    after = skinning_metrics(diffusion_weights(mesh, skeleton, prior, load_denoiser(skinning_path())), truth, skeleton,
                              mesh.vertices, cube)
     assert after["avg_l1"] < 0.6 * before["avg_l1"]
     assert after["deformation"] < 0.8 * before["deformation"]
