@@ -150,18 +150,10 @@ def train_selector(data: Path, out: Path, model_config: SelectorConfig, config: 
     `validation_percent` held out (by source model); returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_curve_examples(data, exclude, model_config.points, out / "curves.pt")
+    held_out = [e for e in examples if is_held_out(e.uuid, validation_percent)]
     training = [e for e in examples if not is_held_out(e.uuid, validation_percent)]
     if not training:
         raise SkeletonError(f"no usable training samples under {data}")
     torch.manual_seed(config.seed)
-    return train(
-        JointSelector(model_config),
-        {"kind": "selector", **model_config.to_dict()},
-        make_batch(training),
-        validation([e for e in examples if is_held_out(e.uuid, validation_percent)]),
-        config,
-        out,
-        device,
-        objective=selection_loss,
-        init=init,
-    )
+    return train(JointSelector(model_config), {"kind": "selector", **model_config.to_dict()}, make_batch(training),
+                 validation(held_out), config, out, device, objective=selection_loss, init=init)
