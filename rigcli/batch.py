@@ -24,7 +24,7 @@ from rigcli.export.formats import is_whole, write_rig
 from rigcli.io.atomic import all_or_none, atomic_output, identities, leftover_temporaries
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.pipeline import DRAWS, ModelMissing, Rigger
+from rigcli.pipeline import ModelMissing, Rigger
 
 log = logging.getLogger("rigcli")
 
@@ -172,13 +172,9 @@ Event = Ready | Unavailable | Died | Result
 
 @dataclass(frozen=True)
 class WorkerSettings:
-    """How every worker of a batch rigs (see `Rigger`)."""
+    """How every worker of a batch rigs: as `rigger` does (its models not loaded yet)."""
 
-    ordering: str = "spatial"
-    seed: int = 0
-    skinning: str = "prior"
-    generator: str = "transformer"
-    draws: int = DRAWS
+    rigger: Rigger
     generate: bool = True  # skeletons are generated; False when every task gives its own
 
 
@@ -202,7 +198,7 @@ class Worker:
 
     def __init__(self, settings: WorkerSettings) -> None:
         self.settings = settings
-        self.rigger = Rigger(settings.ordering, settings.seed, settings.skinning, settings.generator, settings.draws)
+        self.rigger = replace(settings.rigger)  # a fresh Rigger: models load in this process
         self.warnings = Warnings()
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)
@@ -212,10 +208,12 @@ class Worker:
     def warm_up(self) -> Ready | Unavailable:
         """Load the models now, so that a file's timeout counts that file's work only."""
         try:
-            if self.settings.generate and self.settings.generator == "transformer":
+            if self.settings.generate and self.rigger.generator == "transformer":
                 self.rigger.skeleton_model
-            if self.settings.skinning == "diffusion":
+            if self.rigger.skinning == "diffusion":
                 self.rigger.skinning_model
+            if self.rigger.up == "auto":
+                self.rigger.up_scorer
         except ModelMissing as error:
             return Unavailable(str(error))
         return Ready()

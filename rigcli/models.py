@@ -53,6 +53,10 @@ def skinning_path() -> Path:
     return models_folder() / "skinning.pt"
 
 
+def up_path() -> Path:
+    return models_folder() / "up.pt"
+
+
 def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
     """A checkpoint's model weights and the model config it was trained with, less its `kind`,
     which must be `kind` (a skinning file given for a skeleton model is the user's to fix)."""

@@ -11,12 +11,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
-from rigcli.models import skeleton_path, skinning_path
+from rigcli.models import skeleton_path, skinning_path, up_path
+from rigcli.preprocess.orient import up_turn
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
 from rigcli.skinning.geodesic import geodesic_prior
 
 if TYPE_CHECKING:
+    from rigcli.preprocess.up_scorer import UpScorer
     from rigcli.skeleton.model import SkeletonTransformer
     from rigcli.skeleton.select import JointSelector
     from rigcli.skinning.model import SkinningDenoiser
@@ -24,6 +26,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("rigcli")
 
 SKINNINGS = ("diffusion", "prior")
+UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
 GENERATORS = ("transformer", "geometric")
 NAMINGS = ("generic", "mixamo")
 # Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: one
@@ -47,18 +50,36 @@ class Rigger:
     generator: str = "transformer"
     draws: int = DRAWS
     naming: str = "generic"
+    up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
     skeleton_checkpoint: Path | None = None  # its ordering, not `ordering`, is the one used
     selector_checkpoint: Path | None = None
     skinning_checkpoint: Path | None = None
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
-        """Rig `mesh`: skin it to `skeleton` (in the mesh's frame), or to one the model generates."""
+        """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model generates."""
+        mesh = self.upright(mesh)
         return self.bind(mesh, self.skeleton(mesh, skeleton))
 
+    def upright(self, mesh: Mesh) -> Mesh:
+        """`mesh` turned so that its up axis, as `up` names it or the up scorer finds it, is +Y;
+        where the scorer is unsure, the file's Y up is kept."""
+        axis = self.up
+        if axis == "auto":
+            from rigcli.preprocess.up_scorer import detect_up
+
+            axis, confidence = detect_up(self.up_scorer, mesh.vertices, mesh.faces, self.seed)
+            if confidence < self.up_scorer.config.threshold:
+                log.info("up axis: unsure (%s at %.2f), so the file's Y up is kept", axis, confidence)
+                axis = "y"
+            else:
+                log.info("up axis: %s (confidence %.2f)", axis, confidence)
+        return mesh if axis == "y" else mesh.rotated(up_turn(axis))
+
     def skeleton(self, mesh: Mesh, given: Skeleton | None = None) -> Skeleton:
-        """The skeleton of `mesh`, in the mesh's frame, its joints named as `naming` asks: `given`,
-        once it is seen to fit the mesh, or else one generated."""
+        """The skeleton of `mesh` (turned by `upright`), in its frame, its joints named as `naming`
+        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated."""
         if given is not None:
+            given = given.rotated(mesh.turn)
             check_overlap(mesh, given)
             return name_joints(given, self.naming)
         return name_joints(self.generated_skeleton(mesh), self.naming)
@@ -109,6 +130,14 @@ class Rigger:
         from rigcli.skeleton.select import installed_selector
 
         return installed_selector(self.selector_checkpoint)
+
+    @cached_property
+    def up_scorer(self) -> UpScorer:
+        from rigcli.preprocess.up_scorer import load_up_scorer
+
+        if not up_path().is_file():
+            raise ModelMissing(f"no up-axis model is installed ({up_path()} is missing); name the axis with --up")
+        return load_up_scorer(up_path())
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:

@@ -19,13 +19,15 @@ class Mesh:
     `vertices` and `faces` are the whole model; `parts` are the same vertices split back into the
     geometries the file had, each a `trimesh.Trimesh` with its UVs and material, so a writer can keep
     them. Invariant: `vertices` is the concatenation of the parts' vertices, `faces` of their faces
-    offset by the vertices before them.
+    offset by the vertices before them. `turn` is the rotation that took the input file's frame to
+    this mesh's, so outputs that index the file's vertices can be written back in its frame.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
     parts: list[trimesh.Trimesh] = field(default_factory=list)
     name: str = "mesh"
+    turn: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     @classmethod
     def from_parts(cls, parts: list[trimesh.Trimesh], name: str = "mesh") -> Mesh:
@@ -46,6 +48,18 @@ class Mesh:
 
     def to_trimesh(self) -> trimesh.Trimesh:
         return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    def rotated(self, rotation: np.ndarray) -> Mesh:
+        """The mesh turned by `rotation` `(3,3)` about the origin: the same vertices in the same
+        order, its parts' normals turned with them."""
+        transform = np.eye(4)
+        transform[:3, :3] = rotation
+        parts = [part.copy() for part in self.parts]
+        for part in parts:
+            part.apply_transform(transform)
+        turned = Mesh.from_parts(parts, self.name)
+        turned.turn = rotation @ self.turn
+        return turned
 
 
 @dataclass(frozen=True)
@@ -99,6 +113,10 @@ class Skeleton:
     def transformed(self, scale: float, offset: np.ndarray) -> Skeleton:
         """The same skeleton with joints mapped to `joints * scale + offset`."""
         return Skeleton(self.joints * scale + np.asarray(offset, np.float64), self.parents, self.names)
+
+    def rotated(self, rotation: np.ndarray) -> Skeleton:
+        """The same skeleton turned by `rotation` `(3,3)` about the origin."""
+        return Skeleton(self.joints @ np.asarray(rotation, np.float64).T, self.parents, self.names)
 
 
 def default_names(count: int) -> tuple[str, ...]:

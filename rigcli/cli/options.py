@@ -6,13 +6,16 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.pipeline import DRAWS, GENERATORS, SKINNINGS
+from rigcli.pipeline import DRAWS, GENERATORS, SKINNINGS, UPS
 from rigcli.skeleton.tokens import ORDERINGS
 
 
 def rigger_options(command: Callable) -> Callable:
-    """Add --ordering, --generator, --samples and --skinning, the settings of a `Rigger`."""
+    """Add --up, --ordering, --generator, --samples and --skinning, the settings of a `Rigger`."""
     options = [
+        click.option("--up", type=click.Choice(UPS), default="y", show_default=True,
+                     help="The input's up axis, turned to +Y before rigging; auto: the up-axis model guesses it. "
+                          "GLB, glTF and FBX are written Y up, _rig.txt in the input's frame."),
         click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
                      help="Skeleton model: spatial, or hier (root-first hierarchy)."),
         click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,

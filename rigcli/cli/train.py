@@ -15,6 +15,7 @@ import torch
 from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint
+from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.tokens import ORDERINGS
@@ -151,6 +152,22 @@ def selector(data: Path, out: Path, device: str, width: int, layers: int, valida
         model_config = SelectorConfig(width=width, layers=layers)
     train_selector(data, out, model_config, TrainConfig(**train_options), device,
                    validation_percent=validation_percent, exclude=exclude_prefix, init=init)
+
+
+@command.command()
+@training_options(batch_size=16)
+@run_folder("runs/up", "the cached surface samples")
+@click.option("--synth", default=400, show_default=True, help="Procedural models added, placed upright.")
+@click.option("--width", default=UpScorerConfig.width, show_default=True)
+def up(data: Path, out: Path, device: str, synth: int, width: int, exclude_prefix: tuple[str, ...],
+       init: Path | None, **train_options) -> None:
+    """Train the up scorer on the upright meshes of a folder of OBJs (not shards) and procedural ones."""
+    from rigcli.preprocess.train_up_scorer import train_up_scorer
+
+    if init is not None:
+        width = read_checkpoint(init, "up")[1]["width"]
+    train_up_scorer(data, out, TrainConfig(**train_options), UpScorerConfig(width=width), synth, device,
+                    init=init, exclude=exclude_prefix)
 
 
 @command.command()

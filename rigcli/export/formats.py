@@ -42,7 +42,8 @@ def write_rig(path: str | os.PathLike, rig: Rig, *, max_influences: int = 4, dem
 
         write_fbx(path, rig, max_influences, demo_animation)
     else:
-        write_rignet(path, rig.skeleton, strongest(rig.dense_weights(), max_influences))
+        # RigNet text indexes the input file's vertices, so it is written in the input's frame.
+        write_rignet(path, rig.skeleton.rotated(rig.mesh.turn.T), strongest(rig.dense_weights(), max_influences))
 
 
 def is_whole(path: str | os.PathLike) -> bool:

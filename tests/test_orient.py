@@ -1,0 +1,89 @@
+"""The up axis: named turns, the shipped up scorer on turned artist models, and `rig --up`."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from conftest import RIGGED, requires_shared, rigged_models
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.models import up_path
+from rigcli.preprocess.orient import UP_AXES, up_turn
+from rigcli.preprocess.up_scorer import detect_up, load_up_scorer
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.mark.parametrize("axis", UP_AXES)
+def test_each_turn_is_a_rotation_taking_its_axis_up(axis: str) -> None:
+    turn = up_turn(axis)
+    direction = np.zeros(3)
+    direction["xyz".index(axis[-1])] = -1.0 if axis.startswith("-") else 1.0
+    assert np.array_equal(turn @ direction, [0.0, 1.0, 0.0])
+    assert np.allclose(turn @ turn.T, np.eye(3)) and np.isclose(np.linalg.det(turn), 1.0)
+
+
+def test_a_turn_and_its_inverse_give_the_same_vertices_back_in_order() -> None:
+    mesh = load_mesh(EXAMPLES / "mannequin.obj")
+    for axis in UP_AXES:
+        back = mesh.rotated(up_turn(axis).T).rotated(up_turn(axis))
+        assert np.array_equal(back.vertices, mesh.vertices) and np.array_equal(back.faces, mesh.faces)
+
+
+@requires_shared
+@pytest.mark.slow
+def test_the_scorer_finds_the_up_axis_of_artist_models_laid_every_way() -> None:
+    scorer = load_up_scorer(up_path())
+    found = []
+    for name in rigged_models():
+        upright = load_mesh(RIGGED / f"{name}.obj")
+        for axis in UP_AXES:
+            laid = upright.rotated(up_turn(axis).T)
+            found.append(detect_up(scorer, laid.vertices, laid.faces)[0] == axis)
+    assert np.mean(found) >= 0.8, f"{np.mean(found):.1%} of {len(found)}"
+
+
+def rig(*args: str | Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rigcli.cli.rig", *map(str, args)],
+                          capture_output=True, text=True, timeout=300)
+
+
+def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """An OBJ whose coordinates read back exactly."""
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices.tolist()]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces.tolist()]
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.slow
+def test_rig_turns_a_z_up_model_y_up_and_keeps_its_rig_text_in_the_input_frame(tmp_path: Path) -> None:
+    upright = load_mesh(EXAMPLES / "mannequin.obj")
+    turn = up_turn("z")
+    laid = upright.vertices @ turn  # its up is now +Z
+    write_obj(tmp_path / "upright.obj", upright.vertices, upright.faces)
+    write_obj(tmp_path / "z_up.obj", laid, upright.faces)
+    runs = {}
+    for source, up in (("upright", "y"), ("z_up", "auto"), ("z_up", "z")):
+        outputs = (tmp_path / f"{source}_{up}.glb", tmp_path / f"{source}_{up}_rig.txt")
+        result = rig(tmp_path / f"{source}.obj", "-o", outputs[0], "-o", outputs[1], "--up", up,
+                     "--generator", "geometric", "--skinning", "prior")
+        assert result.returncode == 0, result.stderr
+        assert ("up axis: z" in result.stderr) == (up == "auto")
+        runs[source, up] = outputs
+    assert runs["z_up", "auto"][0].read_bytes() == runs["z_up", "z"][0].read_bytes()
+    assert runs["z_up", "auto"][1].read_text() == runs["z_up", "z"][1].read_text()
+    # The GLB holds the input's vertices turned Y up by exactly the chosen rotation: the upright ones.
+    glb = trimesh.load(runs["z_up", "z"][0], force="mesh", process=False)
+    assert np.allclose(glb.vertices, laid @ turn.T, atol=1e-6)
+    # The rig text lies in the input's frame: the upright skeleton, turned as the input was.
+    upright_skeleton, upright_weights = read_rignet(runs["upright", "y"][1])
+    skeleton, weights = read_rignet(runs["z_up", "z"][1])
+    assert np.allclose(skeleton.joints, upright_skeleton.joints @ turn, atol=1e-5)
+    assert np.array_equal(skeleton.parents, upright_skeleton.parents)
+    assert np.allclose(weights.toarray(), upright_weights.toarray())
