@@ -22,9 +22,8 @@ from rigcli.skeleton.prior import onto_curve, prior_bones
 from rigcli.skeleton.select import JointSelector, select_joints
 from rigcli.skeleton.tokens import BINS, decode
 
-# Of sampled skeletons: on data/rigged one draw beats greedy decoding, 10.3 to 13.9. For the vote
-# over 8 draws, 1.2 scored better than 1.0 on the tuning sets in 11 of 12 batches of draws (both
-# sets, 4 seeds spatial, 2 hier) and tied in one; it keeps a joint or two more (weights/README.md).
+# Of sampled skeletons: sampling beats greedy decoding, and for the vote over several draws 1.2 beat
+# 1.0 on the tuning sets, keeping a joint or two more (weights/README.md).
 TEMPERATURE, TOP_P = 1.2, 0.95
 # Added to the copy gate's logit when sampling: the CPU-trained gate copies from the curve skeleton
 # less than pays. Chosen on the procedural split and data/train's held-out models (weights/README.md).
@@ -128,8 +127,8 @@ def vote(skeletons: list[Skeleton], curve: Skeleton, radius: float = AGREEMENT_R
     joint's children hang from its nearest kept ancestor. None when fewer than two joints stay.
 
     Each draw of the CPU-trained model misses joints the others have or adds some, and keeping one
-    draw keeps its mistakes; what a quarter of them agree on is kept. On data/rigged the result
-    scores CD-J2J 5.59 where the draw nearest the curve skeleton scored 6.00 (weights/README.md).
+    draw keeps its mistakes; what a quarter of them agree on is kept, which scores better than the
+    draw nearest the curve skeleton (weights/README.md).
     """
     support = sum(cKDTree(skeleton.joints).query(curve.joints)[0] < radius for skeleton in skeletons)
     kept = prune(curve, support >= share * len(skeletons))
