@@ -38,13 +38,14 @@ PATCH = 32
 
 @dataclass
 class SelectorConfig(ModelConfig):
+    """The selector's sizes, and two settings: a curve joint is a target when an artist's joint lies
+    within `reach` (8 of 128 bins), and is moved at most that far along each axis; joints whose
+    probability is above `threshold` are kept (the shipped value, so that training validates with
+    it; `rig-train export --threshold` sets another, chosen on held-out artist rigs)."""
+
     layers: int = 4
     frequencies: int = 8
-    # A curve joint is a target when an artist's joint lies within this distance (8 of 128 bins),
-    # and is moved at most this far along each axis.
     reach: float = 0.0625
-    # Joints whose probability is above this are kept: the one that ships, so training validates
-    # with it; `rig-train export --threshold` sets another chosen on held-out artist rigs.
     threshold: float = 0.05
 
 
