@@ -20,6 +20,7 @@ from rigcli.pipeline import NAMINGS, ModelMissing, Rigger
 
 log = logging.getLogger("rigcli")
 
+
 @click.command(name="rig")
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "outputs", multiple=True, type=click.Path(path_type=Path),
