@@ -8,6 +8,7 @@ loaded once) with its share of the cores: OpenMP, BLAS and torch threads = cores
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import multiprocessing
 import multiprocessing.connection
@@ -20,6 +21,10 @@ from multiprocessing.process import BaseProcess
 from rigcli.batch import Died, Event, Task, Worker, WorkerSettings
 from rigcli.errors import RigcliError
 from rigcli.threads import cpu_count, environment, thread_variables
+
+
+# prctl's request for a signal when the parent process dies (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
 
 
 class RayMissing(RigcliError):
@@ -39,7 +44,7 @@ class ProcessPool:
     def start(self, slot: int) -> None:
         ours, theirs = self.context.Pipe()
         process = self.context.Process(
-            target=serve, args=(theirs, self.settings), name=f"rig-batch worker {slot}", daemon=True
+            target=serve, args=(theirs, self.settings, os.getpid()), name=f"rig-batch worker {slot}", daemon=True
         )
         # The worker inherits the environment at start; BLAS reads it once, when numpy is imported.
         with environment(thread_variables(self.threads)):
@@ -84,16 +89,26 @@ class ProcessPool:
             self.stop(slot)
 
 
-def serve(connection: Connection, settings: WorkerSettings) -> None:
+def serve(connection: Connection, settings: WorkerSettings, batch: int) -> None:
     """A worker process's life: load the models, then rig each task it is sent until the batch goes."""
     # A group of its own: Ctrl-C on the batch's terminal does not reach it (the batch stops its workers
     # and cleans up after them), and stopping it also stops the readers it starts (FBX).
     os.setpgrp()
+    die_with(batch)
     worker = Worker(settings)
     with contextlib.suppress(EOFError, OSError):
         connection.send(worker.warm_up())
         while True:
             connection.send(worker.rig(connection.recv()))
+
+
+def die_with(batch: int) -> None:
+    """Have the kernel kill this process when the batch process `batch` dies, even by SIGKILL, so no
+    worker rigs or writes after its batch is gone (Linux; elsewhere the batch's pipe closing ends it)."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != batch:  # it died before the request was made
+        os._exit(1)
 
 
 def exit_reason(code: int | None) -> str:

@@ -298,3 +298,31 @@ def test_ray_gives_the_same_outputs_as_local_processes(tmp_path: Path) -> None:
     local_entries, ray_entries = statuses(tmp_path / "local.json", inputs), statuses(tmp_path / "ray.json", inputs)
     assert {k: outcome(v) for k, v in local_entries.items()} == {k: outcome(v) for k, v in ray_entries.items()}
     assert ray_entries["nan.obj"]["status"] == "failed"
+
+
+
+@pytest.mark.slow
+def test_workers_die_with_a_killed_batch(tmp_path: Path) -> None:
+    inputs, skeletons = models(tmp_path, ["a.obj"])
+    shutil.copy(MANNEQUIN_RIG, skeletons / "hang_rig.txt")
+    (inputs / "a.obj").unlink()
+    os.mkfifo(inputs / "hang.glb")
+    out = tmp_path / "out"
+    batch = subprocess.Popen(command(inputs, "-o", out, *given(skeletons)), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    pipe = open_when_read(inputs / "hang.glb")  # its one worker now reads the pipe
+    try:
+        batch.kill()  # kill -9 on the batch alone: it cannot stop its workers itself
+        batch.wait(timeout=60)
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                assert_no_reader(inputs / "hang.glb")
+                break
+            except pytest.fail.Exception:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+    finally:
+        os.close(pipe)
+    assert tree(out) == set()
