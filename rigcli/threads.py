@@ -20,6 +20,16 @@ def cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
+def default_workers(per_worker_gib: float = 2.0) -> int:
+    """Worker processes a batch can run side by side here: one a core, as many as the memory
+    available now holds at `per_worker_gib` each (a worker with its models rigging a large mesh)."""
+    try:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**30
+    except (ValueError, OSError, AttributeError):
+        return cpu_count()
+    return max(1, min(cpu_count(), int(available // per_worker_gib)))
+
+
 @contextlib.contextmanager
 def environment(variables: dict[str, str]) -> Iterator[None]:
     """`variables` set in `os.environ` for the block, then restored."""

@@ -31,6 +31,7 @@ from rigcli.export.formats import FORMATS
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
 from rigcli.pipeline import ModelMissing, Rigger
+from rigcli.threads import default_workers
 from rigcli.workers import ProcessPool, RayMissing, RayPool
 
 log = logging.getLogger("rigcli")
@@ -49,7 +50,8 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(path_type=Path),
               help="Folder for the rigged files; IN_DIR's tree is mirrored in it.")
 @click.option("--workers", type=click.IntRange(min=1),
-              help="Worker processes, sharing the cores [default: 1; with --ray, one per cluster CPU].")
+              help="Worker processes, sharing the cores [default: one a core, as memory allows; with --ray, "
+                   "one per cluster CPU].")
 @click.option("--format", "formats", default="glb", show_default=True, callback=parse_formats,
               help=f"Comma-separated output formats: {', '.join(FORMATS)} (_rig.txt).")
 @click.option("--skeletons", type=click.Path(path_type=Path),
@@ -106,7 +108,7 @@ def make_pool(ray_address: str | None, workers: int | None, settings: WorkerSett
     """Actors on the Ray cluster at `ray_address`, else processes on this machine."""
     if ray_address is not None:
         return RayPool(ray_address, workers, settings)
-    return ProcessPool(workers or 1, settings)
+    return ProcessPool(workers or default_workers(), settings)
 
 
 def make_folder(folder: Path) -> None:
