@@ -7,8 +7,10 @@ OBJ, STL and PLY carry no up axis, and many tools write Z up.
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 from scipy.spatial.transform import Rotation
+
+from rigcli.preprocess.normalize import UnitCube
+from rigcli.preprocess.sample import sample_surface_points
 
 UP_AXES = ("y", "z", "x", "-y", "-z", "-x")
 # The proper turn that takes each axis to +Y, by the shortest way (Z up goes as Blender writes glTF).
@@ -34,10 +36,8 @@ def up_turn(axis: str) -> np.ndarray:
 
 
 def surface_sample(vertices: np.ndarray, faces: np.ndarray, count: int = POINTS, seed: int = 0) -> np.ndarray:
-    """`(count, 6)` points uniform by area on the surface, with their faces' unit normals."""
-    mesh = trimesh.Trimesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64), process=False)
-    points, face_index = trimesh.sample.sample_surface(mesh, count, seed=seed)
-    return np.hstack([points, mesh.face_normals[face_index]])
+    """`(count, 6)` points uniform by area on the input surface, with their faces' unit normals."""
+    return np.hstack(sample_surface_points(vertices, faces, count, seed))
 
 
 def candidate_views(cloud: np.ndarray, twists: tuple[np.ndarray, ...] = (np.eye(3),)) -> np.ndarray:
@@ -48,7 +48,5 @@ def candidate_views(cloud: np.ndarray, twists: tuple[np.ndarray, ...] = (np.eye(
         for twist in twists:
             turn = twist @ up_turn(axis)
             points, normals = cloud[:, :3] @ turn.T, cloud[:, 3:] @ turn.T
-            low, high = points.min(axis=0), points.max(axis=0)
-            points = (points - (low + high) / 2) / max(float((high - low).max()), 1e-12)
-            views.append(np.hstack([points, normals]))
+            views.append(np.hstack([UnitCube.fit(points).apply(points), normals]))
     return np.stack(views).reshape(len(UP_AXES), len(twists), *cloud.shape).astype(np.float32)
