@@ -1,16 +1,20 @@
-"""Skeleton generation: quality, time and memory of a trained model on every model of a folder.
+"""Skeleton generation: quality and time of `rig`'s skeleton on every model of a folder.
 
-    python benchmarks/skeleton.py [--model weights/skeleton_spatial.pt] [--data ../shared/data/rigged]
+    python benchmarks/skeleton.py [--generator learned geometric] [--selector weights/selector.pt]
+                                  [--ordering spatial] [--data ../shared/data/rigged] [--json out.json]
 
-Per model: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its `_rig.txt` of
-the skeleton `rig` makes (`Rigger.skeleton`), its time, and the process's peak resident memory at the end.
+Per model and generator: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its
+`_rig.txt` of the skeleton `rig` makes (`Rigger.skeleton`), its joint count, the distance from its
+root to the artist's (`animator_root`: the pelvis or hips where the artist's root is a weightless
+ground control), as a share of the bounding-box diagonal, and its time. The summary gives each
+generator's means, how many models it beats the first generator on by CD-J2J, and how many roots
+lie within 5% of the diagonal.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import resource
 import time
 from pathlib import Path
 
@@ -18,61 +22,69 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from rigcli.errors import RigcliError
-from rigcli.eval.skeleton import skeleton_metrics
+from rigcli.eval.skeleton import animator_root, root_distance, skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import selector_path, skeleton_path
-from rigcli.pipeline import DRAWS, Rigger
+from rigcli.models import selector_path
+from rigcli.pipeline import GENERATORS, Rigger
 from rigcli.preprocess.normalize import UnitCube
+from rigcli.skeleton.tokens import ORDERINGS
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+COLUMNS = ("cd_j2j", "cd_j2b", "cd_b2b", "joints", "root", "seconds")
+ROOT_NEAR = 0.05
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", type=Path, default=skeleton_path("spatial"))
+    parser.add_argument("--generator", nargs="+", choices=GENERATORS, default=list(GENERATORS))
+    parser.add_argument("--selector", type=Path, default=selector_path(), help="the learned generator's joint selector")
+    parser.add_argument("--ordering", choices=ORDERINGS, default="spatial")
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
-    parser.add_argument("--samples", type=int, default=DRAWS,
-                        help="skeletons drawn side by side, the curve skeleton's joints they agree on kept; 1: greedy")
-    parser.add_argument("--selector", type=Path, default=selector_path(),
-                        help="joint selector whose kept curve joints the draws vote on; a missing file: none")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
-    rigger = Rigger(draws=args.samples, skeleton_checkpoint=args.model, selector_checkpoint=args.selector)
-    ordering = rigger.skeleton_model[1]
-    rows = {}
+
+    rows: dict[str, dict[str, dict]] = {generator: {} for generator in args.generator}
+    riggers = {g: Rigger(args.ordering, generator=g, selector_checkpoint=args.selector) for g in args.generator}
+    true_joints = []
     for rig_path in sorted(args.data.glob("*_rig.txt")):
         name = rig_path.name[: -len("_rig.txt")]
         mesh = load_mesh(args.data / f"{name}.obj")
-        truth, _ = read_rignet(rig_path)
-        start = time.perf_counter()
-        try:
+        truth, weights = read_rignet(rig_path, len(mesh.vertices))
+        true_joints.append(len(truth))
+        truth_root = animator_root(truth, weights, mesh.vertices)
+        for generator, rigger in riggers.items():
+            start = time.perf_counter()
             skeleton = rigger.skeleton(mesh)
-        except RigcliError:
-            skeleton = None
-        seconds = time.perf_counter() - start
-        if skeleton is None:
-            scores = {"cd_j2j": np.nan, "cd_j2b": np.nan, "cd_b2b": np.nan}
-        else:
-            scores = skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices))
-        rows[name] = {**scores, "joints": len(skeleton) if skeleton else 0, "true_joints": len(truth), "total_s": seconds}
+            seconds = time.perf_counter() - start
+            rows[generator][name] = {**skeleton_metrics(skeleton, truth, UnitCube.fit(mesh.vertices)), "joints": len(skeleton),
+                                     "root": root_distance(skeleton, truth, truth_root, mesh.vertices), "seconds": seconds}
 
-    voted_on = "the whole curve skeleton" if rigger.joint_selector is None else args.selector.name
-    table = Table(title=f"{args.model.name} ({ordering}), {args.samples} draws voting on {voted_on}, on {args.data}")
-    columns = ["cd_j2j", "cd_j2b", "cd_b2b", "joints", "true_joints", "total_s"]
+    console = Console(width=160)
+    first = args.generator[0]
+    names = list(rows[first])
+    table = Table(title=f"{args.data}: {', '.join(args.generator)} ({args.ordering}); artists' joints beside")
     table.add_column("model")
-    for column in columns:
-        table.add_column(column, justify="right")
-    for name, row in rows.items():
-        table.add_row(name, *(f"{row[c]:.2f}" if isinstance(row[c], float) else str(row[c]) for c in columns))
-    mean = {c: float(np.nanmean([r[c] for r in rows.values()])) for c in columns}
-    table.add_row("mean", *(f"{mean[c]:.2f}" for c in columns))
-    Console(width=160).print(table)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak resident memory {peak:.0f} MiB; {sum(np.isnan(r['cd_j2j']) for r in rows.values())} failures")
+    for generator in args.generator:
+        table.add_column(f"{generator} J2J / joints", justify="right")
+    table.add_column("artist joints", justify="right")
+    for name, count in zip(names, true_joints):
+        table.add_row(name, *(f"{rows[g][name]['cd_j2j']:.2f} / {rows[g][name]['joints']}" for g in args.generator), str(count))
+    console.print(table)
+
+    summary = Table(title=f"means over {len(names)} models (artists: {np.mean(true_joints):.1f} joints)")
+    for column in ("generator", *COLUMNS, f"better than {first}", f"roots within {ROOT_NEAR:.0%}"):
+        summary.add_column(column, justify="left" if column == "generator" else "right")
+    means = {}
+    for generator in args.generator:
+        means[generator] = {c: float(np.mean([rows[generator][n][c] for n in names])) for c in COLUMNS}
+        better = sum(rows[generator][n]["cd_j2j"] < rows[first][n]["cd_j2j"] for n in names)
+        near = sum(rows[generator][n]["root"] <= ROOT_NEAR for n in names)
+        summary.add_row(generator, *(f"{means[generator][c]:.3f}" if c == "root" else f"{means[generator][c]:.2f}" for c in COLUMNS),
+                        "-" if generator == first else str(better), str(near))
+    console.print(summary)
     if args.json:
-        args.json.write_text(json.dumps({"models": rows, "mean": mean, "peak_mib": peak}, indent=1))
+        args.json.write_text(json.dumps({"models": rows, "mean": means, "true_joints": true_joints}, indent=1))
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 METRICS = ("cd_j2j", "cd_j2b", "cd_b2b")
-LINE_JOINTS = 15  # about what the shipped transformer places on data/rigged
+LINE_JOINTS = 15  # a joint count near the artists' on data/rigged
 
 
 def model_names(folder: Path, limit: int | None) -> list[str]:

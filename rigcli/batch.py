@@ -208,8 +208,8 @@ class Worker:
     def warm_up(self) -> Ready | Unavailable:
         """Load the models now, so that a file's timeout counts that file's work only."""
         try:
-            if self.settings.generate and self.rigger.generator == "transformer":
-                self.rigger.skeleton_model
+            if self.settings.generate and self.rigger.generator == "learned":
+                self.rigger.joint_selector
             if self.rigger.skinning == "diffusion":
                 self.rigger.skinning_model
             if self.rigger.up == "auto":

@@ -40,12 +40,8 @@ def models_folder() -> Path:
     return next((folder for folder in installed if folder.is_dir()), installed[0])
 
 
-def skeleton_path(ordering: str) -> Path:
-    """The shipped skeleton model for `ordering` (the file may be missing, as each of these)."""
-    return models_folder() / f"skeleton_{ordering}.pt"
-
-
 def selector_path() -> Path:
+    """The shipped joint selector (the file may be missing, as each of these)."""
     return models_folder() / "selector.pt"
 
 

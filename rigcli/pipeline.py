@@ -11,15 +11,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
-from rigcli.models import skeleton_path, skinning_path, up_path
+from rigcli.models import selector_path, skinning_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
+from rigcli.skeleton.tokens import ordered
 from rigcli.skinning.geodesic import geodesic_prior
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
-    from rigcli.skeleton.model import SkeletonTransformer
     from rigcli.skeleton.select import JointSelector
     from rigcli.skinning.model import SkinningDenoiser
 
@@ -27,11 +27,8 @@ log = logging.getLogger("rigcli")
 
 SKINNINGS = ("diffusion", "prior")
 UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
-GENERATORS = ("transformer", "geometric")
+GENERATORS = ("learned", "geometric")
 NAMINGS = ("generic", "mixamo")
-# Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: one
-# draw of the CPU-trained model misses joints or adds some (weights/README.md).
-DRAWS = 8
 
 
 class ModelMissing(RigcliError):
@@ -47,11 +44,9 @@ class Rigger:
     ordering: str = "spatial"
     seed: int = 0
     skinning: str = "diffusion"
-    generator: str = "transformer"
-    draws: int = DRAWS
+    generator: str = "learned"
     naming: str = "generic"
     up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
-    skeleton_checkpoint: Path | None = None  # its ordering, not `ordering`, is the one used
     selector_checkpoint: Path | None = None
     skinning_checkpoint: Path | None = None
 
@@ -99,37 +94,28 @@ class Rigger:
         return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
 
     def generated_skeleton(self, mesh: Mesh) -> Skeleton:
-        """The shipped transformer's skeleton for `mesh`, or with `generator` "geometric" the mesh's
-        simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
+        """The learned skeleton of `mesh`, or with `generator` "geometric" its simplified curve
+        skeleton (no model; see rigcli.skeleton.geometric), its joints numbered in `ordering`."""
+        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
         if self.generator == "geometric":
             from rigcli.skeleton.geometric import geometric_skeleton
 
-            return geometric_skeleton(mesh.vertices, mesh.faces)
-        from rigcli.skeleton.generate import generate_skeleton
+            return ordered(geometric_skeleton(mesh.vertices, mesh.faces), self.ordering)
+        from rigcli.skeleton.generate import learned_skeleton
 
-        model, ordering = self.skeleton_model
-        return generate_skeleton(mesh, model, ordering, self.seed, self.draws, selector=self.joint_selector)
+        return ordered(learned_skeleton(mesh, self.joint_selector, self.seed), self.ordering)
 
     @cached_property
-    def skeleton_model(self) -> tuple[SkeletonTransformer, str]:
-        """The skeleton transformer and the ordering it was trained on."""
-        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
-        from rigcli.skeleton.generate import load_model
+    def joint_selector(self) -> JointSelector:
+        from rigcli.skeleton.select import load_selector
 
-        path = self.skeleton_checkpoint or skeleton_path(self.ordering)
+        path = self.selector_checkpoint or selector_path()
         if not path.is_file():
             raise ModelMissing(
-                f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
-                "give one yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
+                f"no skeleton model is installed ({path} is missing); use --generator geometric, "
+                "or give a skeleton yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
-        return load_model(path)
-
-    @cached_property
-    def joint_selector(self) -> JointSelector | None:
-        """The joint selector, or None where its file is missing."""
-        from rigcli.skeleton.select import installed_selector
-
-        return installed_selector(self.selector_checkpoint)
+        return load_selector(path)
 
     @cached_property
     def up_scorer(self) -> UpScorer:

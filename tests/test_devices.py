@@ -16,9 +16,7 @@ from torch.overrides import TorchFunctionMode
 from torch.utils._pytree import tree_flatten, tree_map_only
 
 from rigcli.rig import Skeleton
-from rigcli.skeleton import train as skeleton_train
 from rigcli.skeleton import train_selector
-from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
 from rigcli.skeleton.select import JointSelector, SelectorConfig
 from rigcli.skinning import train as skinning_train
 from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
@@ -96,8 +94,6 @@ def tag(result, elsewhere: bool):
     return result
 
 
-TINY_SKELETON = SkeletonModelConfig(width=32, heads=2, shape_tokens=4, encoder_layers=1, decoder_layers=1,
-                                    fourier_frequencies=4, max_bones=40, points=64)
 TINY_SELECTOR = SelectorConfig(width=16, heads=2, layers=1)
 TINY_SKINNING = SkinningModelConfig(width=16, heads=2, latents=4, shape_tokens=2, stages=1, blocks_per_stage=1,
                                     pair_width=4, points=64, max_joints=8)
@@ -123,18 +119,6 @@ def five_joints() -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(0)
     cloud = np.hstack([rng.uniform(-0.4, 0.4, (300, 3)), np.tile([0.0, 1.0, 0.0], (300, 1))])
     return joints, cloud
-
-
-def test_skeleton_validation_keeps_its_tensors_on_the_models_device() -> None:
-    joints, cloud = five_joints()
-    skeleton = Skeleton(joints, [-1, 0, 1, 1, 1], tuple("abcde"))
-    examples = [skeleton_train.Example(cloud, skeleton, f"s{i}") for i in range(2)]
-    torch.manual_seed(0)
-    model = SkeletonTransformer(TINY_SKELETON).eval()
-    validate = skeleton_train.validation(examples, "spatial", TINY_SKELETON.points, generated=1)
-    with Elsewhere(model):
-        scores = validate(model)
-    assert np.isfinite(scores["loss"])
 
 
 def test_selector_validation_keeps_its_tensors_on_the_models_device() -> None:

@@ -16,7 +16,7 @@ from conftest import RIGGED, requires_shared, rigged_models
 from rigcli.cli.common import run
 from rigcli.cli.eval import command
 from rigcli.errors import InputError
-from rigcli.eval.skeleton import cd_b2b, cd_j2b, cd_j2j, skeleton_metrics
+from rigcli.eval.skeleton import animator_root, cd_b2b, cd_j2b, cd_j2j, root_distance, skeleton_metrics
 from rigcli.eval.skinning import average_l1, deformation_error, influence_precision_recall, skinning_metrics
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.preprocess.normalize import UnitCube
@@ -202,3 +202,20 @@ def test_rig_eval_without_a_mesh_warns_and_scores_the_skeleton_only(tmp_path: Pa
     given = CliRunner().invoke(command, [str(rig), str(rig), *mesh])
     assert given.exit_code == 0 and "no mesh" not in caplog.text
     assert json.loads((tmp_path / "mesh.json").read_text())["mean"]["recall"] == 100
+
+
+@requires_shared
+def test_the_root_an_animator_moves_is_the_body_under_a_weightless_ground_control() -> None:
+    # Quaternius' spider hangs its body and legs from a weightless "Root" on the ground.
+    vertices = trimesh.load(RIGGED / "quaternius_Spider.obj", process=False).vertices
+    truth, weights = read_rignet(RIGGED / "quaternius_Spider_rig.txt", len(vertices))
+    assert truth.names[truth.root] == "Root"
+    body = animator_root(truth, weights, vertices)
+    assert truth.names[body] == "Body"
+    assert root_distance(truth, truth, body, vertices) > 0  # the control is away from the body
+    # A weighted root is the root, wherever it is.
+    figure = read_rignet(RIGGED / "khronos_RiggedFigure_rig.txt", len(vertices := trimesh.load(
+        RIGGED / "khronos_RiggedFigure.obj", process=False).vertices))
+    assert animator_root(figure[0], figure[1], vertices) == figure[0].root
+    assert root_distance(figure[0], figure[0], figure[0].root, vertices) == 0
+

@@ -42,7 +42,7 @@ def test_an_installed_rig_finds_the_models_it_installed(tmp_path: Path) -> None:
                 cwd=tmp_path)
     package, models = map(Path, where.stdout.split())
     assert package.is_relative_to(site) and models == venv / "share" / "rigcli" / "weights", where.stdout
-    # The default pipeline needs the skeleton transformer, the joint selector and the skinning model.
+    # The default pipeline needs the joint selector and the skinning model.
     result = run(venv / "bin" / "rig", "mannequin.obj", "-o", "out.glb", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "out.glb").stat().st_size > 0

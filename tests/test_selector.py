@@ -12,15 +12,14 @@ from rigcli.cli.train import command as train_command
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import selector_path, skeleton_path
+from rigcli.models import selector_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.generate import choose, load_model, model_inputs
+from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.postprocess import prune
 from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, keep_mask,
                                    load_selector, select_joints)
-from rigcli.skeleton.tokens import encode
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
 
@@ -104,15 +103,6 @@ def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_p
     assert not (tmp_path / "skinning.pt").exists()
 
 
-def test_draws_agree_only_on_the_joints_the_selector_kept() -> None:
-    curve = arm_curve()
-    candidates = prune(curve, np.array([0, 0, 1, 0, 0, 1], bool))
-    draws = [list(encode(curve, "spatial"))] * 4  # every draw has every joint of the curve skeleton
-    chosen = choose(draws, "spatial", np.zeros((8, 6)), curve, candidates)
-    assert chosen.names == ("root", "spine", "head", "a3")
-    assert np.array_equal(chosen.joints, candidates.joints)
-
-
 @pytest.mark.slow
 @requires_shared
 @pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
@@ -122,8 +112,9 @@ def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place()
     # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
-    cloud, curve, cube = model_inputs(mesh, load_model(skeleton_path("spatial"))[0])
-    kept = select_joints(load_selector(selector_path()), curve, cloud)
+    selector = load_selector(selector_path())
+    cloud, curve, cube = selector_inputs(mesh, selector.config.points)
+    kept = select_joints(selector, curve, cloud)
     in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
     score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)

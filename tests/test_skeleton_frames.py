@@ -1,21 +1,20 @@
-"""Frames stay straight end to end: a model that memorized one skeleton gives it back in the
-mesh's own frame and units (the paper's released code once mixed these frames up)."""
+"""Frames and orderings stay straight end to end: the learned skeleton comes back in the mesh's own
+frame and units (the paper's released code once mixed its frames up), numbered as asked."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from rigcli.data.build import unit_cube_sample
-from rigcli.data.synth.generate import generate
+from conftest import RIGGED, requires_shared
 from rigcli.eval.skeleton import cd_j2j
+from rigcli.io.mesh import load_mesh
+from rigcli.models import selector_path
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.skeleton.frames import from_paper_frame, to_paper_frame, turn_about_vertical
-from rigcli.skeleton import generate as generate_module
-from rigcli.skeleton.generate import generate_skeleton
-from rigcli.skeleton.model import SkeletonModelConfig, SkeletonTransformer
-from rigcli.skeleton.train import Example, augment, make_batch
+from rigcli.rig import Mesh, Skeleton
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.tokens import ordered
 
 
 def test_paper_frame_is_z_up_and_invertible() -> None:
@@ -25,47 +24,41 @@ def test_paper_frame_is_z_up_and_invertible() -> None:
     assert np.allclose(from_paper_frame(to_paper_frame(points)), points)
 
 
+def y_up_figure() -> Skeleton:
+    """Hips above two legs, a spine, and two arms from the chest, numbered in no useful order."""
+    joints = np.array([[0, 1.6, 0], [0, 1, 0], [-0.2, 0, 0], [0.2, 0, 0], [0, 1.4, 0], [-0.5, 1.4, 0], [0.5, 1.4, 0.1]])
+    parents = np.array([4, -1, 1, 1, 1, 4, 4])  # 0 head, 1 hips, 2-3 feet, 4 chest, 5-6 hands
+    return Skeleton(joints, parents, ("head", "hips", "lfoot", "rfoot", "chest", "lhand", "rhand"))
+
+
+def test_hier_ordering_writes_the_root_first_and_every_parent_before_its_children() -> None:
+    figure = ordered(y_up_figure(), "hier")
+    assert figure.parents[0] == -1
+    assert all(parent < child for child, parent in enumerate(figure.parents) if parent >= 0)
+    assert figure.names == tuple(f"joint{i}" for i in range(7))
+    # The same joints and bones, renumbered: the hips first, then the feet (lowest) and the chest.
+    assert np.allclose(figure.joints[:4], [[0, 1, 0], [-0.2, 0, 0], [0.2, 0, 0], [0, 1.4, 0]])
+    pairs = lambda s: sorted(tuple(map(tuple, s.joints[bone])) for bone in s.bones)
+    assert pairs(figure) == pairs(y_up_figure())
+
+
+def test_spatial_ordering_sorts_joints_bottom_up_as_the_papers_tokens() -> None:
+    figure = ordered(y_up_figure(), "spatial")
+    assert list(figure.joints[:, 1]) == sorted(figure.joints[:, 1])
+    assert figure.root == 2 and np.allclose(figure.joints[figure.root], [0, 1, 0])
+
+
 @pytest.mark.slow
-def test_memorized_skeleton_comes_back_in_the_mesh_frame(monkeypatch) -> None:
-    sample = generate(7, "mechanism")  # placed at a random scale, offset and orientation
-    rig = sample.rig
-    stored = unit_cube_sample(rig, "one", sample.category)
-    example = Example(stored.points, stored.rig.skeleton, stored.uuid)
-    torch.manual_seed(0)
-    config = SkeletonModelConfig(width=96, heads=4, shape_tokens=8, encoder_layers=1, decoder_layers=2,
-                                 fourier_frequencies=4, max_bones=20, points=256)
-    model = SkeletonTransformer(config)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
-    draw = make_batch([example], "hier", point_count=256, augmented=False)
-    for step in range(300):
-        loss = model(*draw(torch.Generator().manual_seed(step), 2))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    cube = UnitCube.fit(rig.mesh.vertices)
-    # The frames alone: joints stay where the model put them rather than settling onto the curve
-    # skeleton, and sampled skeletons are not pruned to it (both tested apart), since this
-    # memorized car's wheels are off its curve skeleton.
-    monkeypatch.setattr(generate_module, "onto_curve", lambda joints, curve: joints)
-    monkeypatch.setattr(generate_module, "vote", lambda skeletons, curve: None)
-    for draws in (1, 4):  # greedy, and the nearest of sampled skeletons
-        skeleton = generate_skeleton(rig.mesh, model.eval(), "hier", draws=draws)
-        # Within quantization (a bin is 1/128 of the point cloud's cube) in the mesh's normalized frame.
-        assert 100 * cd_j2j(cube.apply_skeleton(skeleton), cube.apply_skeleton(rig.skeleton)) < 1.0
-        assert len(skeleton) == len(rig.skeleton)
-
-
-def test_augmentation_turns_points_and_joints_together() -> None:
-    rng = np.random.default_rng(3)
-    points = np.hstack([rng.uniform(-0.5, 0.5, (200, 3)), np.tile([1.0, 0.0, 0.0], (200, 1))])
-    joints = rng.uniform(-0.4, 0.4, (6, 3))
-    turns = []
-    for seed in range(50):
-        moved, moved_joints = augment(points, joints, np.random.default_rng(seed))
-        turns.append(np.degrees(np.arctan2(moved[0, 4], moved[0, 3])))  # the normals carry the turn alone
-        # One similarity moves points and joints: fitted on the turned points, it maps the turned joints.
-        rotation = turn_about_vertical(turns[-1])
-        fit = np.linalg.lstsq(np.c_[points[:, :3] @ rotation.T, np.ones(200)], moved[:, :3], rcond=None)[0]
-        np.testing.assert_allclose(fit[:3], fit[0, 0] * np.eye(3), atol=1e-9)
-        np.testing.assert_allclose(np.c_[joints @ rotation.T, np.ones(6)] @ fit, moved_joints, atol=1e-9)
-    assert np.abs(turns).max() > 90  # any turn about the vertical, not a narrow band
+@requires_shared
+@pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
+def test_the_learned_skeleton_follows_the_mesh_into_any_units_and_place() -> None:
+    mesh = load_mesh(RIGGED / "khronos_Fox.obj")
+    moved = Mesh.from_arrays(mesh.vertices * 40.0 + [3.0, -2.0, 7.0], mesh.faces)
+    rigger = Rigger()
+    skeleton, skeleton_moved = rigger.generated_skeleton(mesh), rigger.generated_skeleton(moved)
+    low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    assert ((skeleton.joints > low) & (skeleton.joints < high)).all()
+    cube = UnitCube.fit(mesh.vertices)
+    back = Skeleton((skeleton_moved.joints - [3.0, -2.0, 7.0]) / 40.0, skeleton_moved.parents, skeleton_moved.names)
+    # The same skeleton, up to the point sample (a voxel of the 64-voxel grid is 1.6 in these units).
+    assert 100 * cd_j2j(cube.apply_skeleton(back), cube.apply_skeleton(skeleton)) < 1.6

@@ -66,7 +66,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 @rigger_options
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str, ordering: str,
-            generator: str, draws: int, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
+            generator: str, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
@@ -81,7 +81,7 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
         raise RigcliError(f"no mesh files ({', '.join(SUPPORTED_EXTENSIONS)}) in {in_dir}{hint}")
     make_folder(out_dir)
     todo, results = triage(tasks, skip_existing)
-    settings = WorkerSettings(Rigger(ordering, skinning=skinning, generator=generator, draws=draws, up=up),
+    settings = WorkerSettings(Rigger(ordering, skinning=skinning, generator=generator, up=up),
                               generate=skeletons is None)
     start = time.perf_counter()
     try:

@@ -6,23 +6,21 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.pipeline import DRAWS, GENERATORS, SKINNINGS, UPS
+from rigcli.pipeline import GENERATORS, SKINNINGS, UPS
 from rigcli.skeleton.tokens import ORDERINGS
 
 
 def rigger_options(command: Callable) -> Callable:
-    """Add --up, --ordering, --generator, --samples and --skinning, the settings of a `Rigger`."""
+    """Add --up, --ordering, --generator and --skinning, the settings of a `Rigger`."""
     options = [
         click.option("--up", type=click.Choice(UPS), default="y", show_default=True,
                      help="The input's up axis, turned to +Y before rigging; auto: the up-axis model guesses it. "
                           "GLB, glTF and FBX are written Y up, _rig.txt in the input's frame."),
         click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True,
-                     help="Skeleton model: spatial, or hier (root-first hierarchy)."),
-        click.option("--generator", type=click.Choice(GENERATORS), default="transformer", show_default=True,
-                     help="Skeleton from the trained transformer, or the geometric curve-skeleton baseline."),
-        click.option("--samples", "draws", default=DRAWS, show_default=True, type=click.IntRange(1, 64),
-                     help="Skeletons the transformer draws, keeping the curve skeleton's joints they agree on; "
-                          "1 decodes greedily, as the paper."),
+                     help="Joint order of a generated skeleton: spatial, or hier (every parent before its children)."),
+        click.option("--generator", type=click.Choice(GENERATORS), default="learned", show_default=True,
+                     help="Skeleton: the curve skeleton thinned and moved by the learned joint selector, "
+                          "or the geometric curve skeleton alone (no model)."),
         click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
                      help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
                           "(needs a trained weights/skinning.pt)."),

@@ -41,7 +41,7 @@ log = logging.getLogger("rigcli")
 @rigger_options
 @all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
+            up: str, ordering: str, seed: int, generator: str, skinning: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
@@ -62,7 +62,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     if demo_animation and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
         log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()
-    rigger = Rigger(ordering, seed, skinning, generator, draws, naming, up)
+    rigger = Rigger(ordering, seed, skinning, generator, naming, up)
     try:
         mesh = rigger.upright(load_mesh(input_path))
         bones = rigger.skeleton(mesh, read_rignet(skeleton)[0] if skeleton is not None else None)

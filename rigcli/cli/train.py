@@ -1,6 +1,6 @@
-"""`rig-train skeleton|selector|skin --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|skin|up --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
-Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train skeleton ...`
+Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
 """
 
@@ -16,9 +16,7 @@ from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint
 from rigcli.preprocess.up_scorer import UpScorerConfig
-from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.select import SelectorConfig
-from rigcli.skeleton.tokens import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
 from rigcli.training import TrainConfig
@@ -66,48 +64,6 @@ def command() -> None:
 
 
 @command.command()
-@training_options(batch_size=TrainConfig.batch_size)
-@click.option("--out", type=click.Path(path_type=Path), help="Run folder: checkpoints and train.log.")
-@click.option("--ordering", type=click.Choice(ORDERINGS), default="spatial", show_default=True)
-@click.option("--width", default=SkeletonModelConfig.width, show_default=True)
-@click.option("--heads", default=SkeletonModelConfig.heads, show_default=True)
-@click.option("--decoder-layers", default=SkeletonModelConfig.decoder_layers, show_default=True)
-@click.option("--encoder-layers", default=SkeletonModelConfig.encoder_layers, show_default=True)
-@click.option("--shape-tokens", default=SkeletonModelConfig.shape_tokens, show_default=True)
-@click.option("--points", default=SkeletonModelConfig.points, show_default=True,
-              help="Surface points the encoder reads (in training and at inference).")
-@click.option("--grounded", is_flag=True,
-              help="Anchor shape tokens at surface points and embed bins by their coordinate "
-                   "(added to an --init model that lacks them).")
-@click.option("--prior-bones", type=click.IntRange(min=0),
-              help="Guide the model with this many bones of the curve skeleton beside the points "
-                   "(added to an --init model that lacks them) [default: 0, or the --init model's].")
-def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: int, width: int, heads: int,
-             decoder_layers: int, encoder_layers: int, shape_tokens: int, exclude_prefix: tuple[str, ...],
-             init: Path | None, grounded: bool, prior_bones: int | None,
-             **train_options) -> None:
-    """Train the skeleton transformer; resumes when the run folder has a checkpoint."""
-    from rigcli.skeleton.train import train_skeleton  # torch-heavy imports only when training
-
-    if init is not None:
-        sizes = read_checkpoint(init, "skeleton")[1]
-        sizes.pop("ordering")
-        # The flags add grounding or guidance to the --init model's sizes; unset, they keep its own.
-        if grounded:
-            sizes["grounded"] = True
-        if prior_bones is not None:
-            sizes["prior_bones"] = prior_bones
-        model_config = SkeletonModelConfig(**sizes)
-    else:
-        model_config = SkeletonModelConfig(width=width, heads=heads, shape_tokens=shape_tokens, points=points,
-                                           encoder_layers=encoder_layers, decoder_layers=decoder_layers,
-                                           grounded=grounded, prior_bones=prior_bones or 0)
-    out = out or Path("runs") / f"skeleton_{ordering}"
-    train_skeleton(data, out, ordering, model_config, TrainConfig(**train_options), device,
-                   exclude=exclude_prefix, init=init)
-
-
-@command.command()
 @training_options(batch_size=8)
 @run_folder("runs/skinning", "the cached priors")
 @click.option("--width", default=SkinningModelConfig.width, show_default=True)
@@ -121,7 +77,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, queries: int,
          max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, init: Path | None,
          **train_options) -> None:
-    """Train the skinning denoiser on ground-truth skeletons and weights; resumes like `skeleton`."""
+    """Train the skinning denoiser on ground-truth skeletons and weights; resumes when the run folder has a checkpoint."""
     from rigcli.skinning.train import train_skinning
 
     if init is not None:
@@ -143,7 +99,7 @@ def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points
 @click.option("--layers", default=SelectorConfig.layers, show_default=True)
 def selector(data: Path, out: Path, device: str, width: int, layers: int, validation_percent: int,
              exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
-    """Train the joint selector (which curve joints artists keep, and where); resumes like `skeleton`."""
+    """Train the joint selector (which curve joints artists keep, and where); resumes when the run folder has a checkpoint."""
     from rigcli.skeleton.train_selector import train_selector
 
     if init is not None:

@@ -46,3 +46,27 @@ def skeleton_metrics(pred: Skeleton, gt: Skeleton, cube: UnitCube) -> dict[str, 
 def sample_bones(skeleton: Skeleton, spacing: float) -> np.ndarray:
     """Points along every bone, both ends included, at most `spacing` apart."""
     return np.concatenate([points_along(start, end, spacing) for start, end in bone_segments(skeleton)])
+
+
+def animator_root(skeleton: Skeleton, weights: np.ndarray | None, vertices: np.ndarray) -> int:
+    """The joint an animator moves the body by: the artist's root, unless it is a weightless control
+    at ground level (below the lowest tenth of the mesh), and then its child that carries the most
+    joints (the body, pelvis or hips, not a leg or a tail beside them)."""
+    root = skeleton.root
+    low, high = vertices[:, 1].min(), vertices[:, 1].max()
+    if weights is None or len(skeleton) < 2 or skeleton.joints[root, 1] > low + 0.1 * (high - low):
+        return root
+    if np.asarray(weights[:, root].sum()) > 0:
+        return root
+    carried = np.ones(len(skeleton), np.int64)
+    for joint in skeleton.topological_order()[::-1][:-1]:  # leaves first, the root last (left out)
+        carried[skeleton.parents[joint]] += carried[joint]
+    children = skeleton.children(root)
+    return int(children[carried[children].argmax()])
+
+
+def root_distance(pred: Skeleton, gt: Skeleton, gt_root: int, vertices: np.ndarray) -> float:
+    """The distance from the predicted root to the ground truth's `gt_root`, as a share of the mesh's
+    bounding-box diagonal."""
+    diagonal = np.linalg.norm(vertices.max(axis=0) - vertices.min(axis=0))
+    return float(np.linalg.norm(pred.joints[pred.root] - gt.joints[gt_root]) / diagonal)

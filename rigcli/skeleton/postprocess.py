@@ -1,4 +1,4 @@
-"""Turn whatever the transformer emitted into a valid skeleton, or say that it cannot be done."""
+"""Turn decoded bone tokens (tokens.py) into a valid skeleton, or say that it cannot be done; and prune one."""
 
 from __future__ import annotations
 

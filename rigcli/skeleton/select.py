@@ -2,11 +2,9 @@
 
 The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
 runs long: about twice as many joints as artists place. Keeping only its joints that lie near an
-artist's joint would score far better (weights/README.md), and the skeleton transformer, trained
-on two cores, does not learn that choice. This model learns it
-directly: a few self-attention layers over the curve skeleton's joints, each described by where it
-is and by what the shape and the curve look like around it, say which joints to keep and how far
-to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
+artist's joint would score far better (weights/README.md). This model learns that choice: a few
+self-attention layers over the curve skeleton's joints, each described by where it is and by what
+the shape and the curve look like around it, say which joints to keep and how far to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
 a tip's very end or a junction's centre; artists put them an elbow's width off those).
 """
 
@@ -24,7 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from rigcli.layers import Block, fourier_features, fourier_frequencies
-from rigcli.models import ModelConfig, read_checkpoint, selector_path
+from rigcli.models import ModelConfig, read_checkpoint
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import prune
 
@@ -173,10 +171,3 @@ def load_selector(path: str | os.PathLike) -> JointSelector:
     model = JointSelector(SelectorConfig(**config))
     model.load_state_dict(weights)
     return model.eval()
-
-
-def installed_selector(path: Path | None = None) -> JointSelector | None:
-    """The selector at `path` (the shipped one by default), or None where there is no such file:
-    the transformer's draws then vote on the whole curve skeleton."""
-    path = selector_path() if path is None else path
-    return load_selector(path) if path.is_file() else None
