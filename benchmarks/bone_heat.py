@@ -4,7 +4,7 @@
 
 IN holds `vertices (V,3)`, `faces (F,3)`, `joints (J,3)` and `parents (J,)` (-1 for the root). The
 armature has one bone per joint, from the joint to the mean of its children; a leaf's bone carries on
-past it, away from its parent, by half their distance, as in rigcli's `owned_segments`. So bone j moves
+past it, away from its parent, by half their distance, as rigcli.skinning.heat's `bones`. So bone j moves
 with joint j and its vertex group holds joint j's weights, RigNet's per-joint convention. OUT gets
 `weights (V,J)` (rows normalized where non-zero), `unweighted` (how many vertices bone heat left with
 no weight), and the `seconds` and peak `mib` of the parenting alone (see peak_memory.py).
@@ -18,7 +18,7 @@ import numpy as np
 
 from peak_memory import measured
 
-# rigcli.skinning.geodesic.LEAF_EXTENSION (this Python has no rigcli).
+# rigcli.skinning.heat.LEAF_EXTENSION (this Python has no rigcli).
 LEAF_EXTENSION = 0.5
 
 # A zero-length bone has no orientation: none is made shorter than this share of the mesh.

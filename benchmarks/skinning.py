@@ -5,7 +5,7 @@
 One procedural humanoid (rigcli.data.synth) and its skeleton, 2 units across (a person in metres),
 subdivided and decimated to each vertex count. Each measurement runs in a fresh process and gives
 seconds and the peak resident memory the call adds (peak_memory.py, which sees torch's allocations too):
-the geodesic prior alone, after a warm-up call on a small mesh; the prior and the diffusion model on it
+the bone heat prior alone, after a warm-up call on a small mesh; the prior and the diffusion model on it
 (`--model`: shipped weights or a training checkpoint; loading it is not counted), likewise; and bone
 heat on the same mesh and skeleton (bone_heat.py; Blender's parenting alone, not building the scene).
 Ratios are to the prior.

@@ -1,15 +1,15 @@
-"""Skinning quality and time of the geodesic prior, the diffusion model and Blender's bone heat.
+"""Skinning quality and time of the bone heat prior, the diffusion model and Blender's bone heat.
 
     python benchmarks/skinning_quality.py [--model weights/skinning.pt] [--data ../shared/data/rigged]
-                                          [--bpy-python PYTHON] [--bone-heat-scale 1] [--json out.json]
+                                          [--every 1] [--bpy-python PYTHON] [--bone-heat-scale 1] [--json out.json]
 
-For every NAME.obj + NAME_rig.txt in the folder, each method's weights on the ground-truth skeleton are
+For every NAME.obj + NAME_rig.txt in the folder (or every `--every`th by sorted name: `--every 14` on
+../shared/data/train is the held-out check, rigs no constant was chosen on), each method's weights on the ground-truth skeleton are
 scored against the artist's (precision/recall of influences > 1e-4, average L1 per vertex, deformation
-error over 10 random poses in the unit cube): the volumetric geodesic prior; the straight-line prior
-(the same bones and falloff over straight-line distances: what the volume adds); the diffusion model on
-top of the prior (`--model`: shipped weights or a training checkpoint; its time includes the prior's);
+error over 10 random poses in the unit cube): rigcli's bone heat prior; the diffusion model on top of it (`--model`: shipped weights or a training checkpoint; its time includes the prior's);
 and Blender's Automatic Weights (bone heat, see bone_heat.py; its time is Blender's parenting alone).
-Every method runs in this one process, and the summary gives ratios to the prior.
+Every method runs in this one process. The summary gives ratios to the prior and on how many models each
+method beats it, over all models and over one-part and multi-part meshes apart.
 """
 
 from __future__ import annotations
@@ -33,7 +33,6 @@ from rigcli.models import skinning_path
 from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skinning.geodesic import owned_segments, segment_distances, weights_from_distances
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -46,16 +45,8 @@ FOOTNOTE = (
     "Bone heat sees each mesh in its file's units (times --bone-heat-scale). Its unweighted vertices are scored\n"
     "as Blender leaves them: no influence at all (precision 0, recall 0, L1 1), and at rest when posed, as\n"
     "Blender's Armature modifier leaves a vertex no group holds (weight 1 on the root, which these poses never\n"
-    "turn). Ratios are to the geodesic prior's mean."
+    "turn). Ratios are to the prior's mean."
 )
-
-
-def straight_line_prior(mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
-    """The same bones and falloff as the prior, with straight-line distances: what the volume adds."""
-    cube = UnitCube.fit(mesh.vertices)
-    unit = cube.apply_skeleton(skeleton)
-    distances = segment_distances(cube.apply(mesh.vertices), *owned_segments(unit.joints, unit.parents))
-    return weights_from_distances(mesh.vertices, mesh.faces, distances)
 
 
 def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
@@ -67,9 +58,9 @@ def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
 
 
 def methods(checkpoint: Path | None, python: str | None, scale: float) -> dict[str, Method]:
-    """Prior and straight-line prior always; diffusion given a checkpoint, bone heat given a bpy Python
-    (Blender seeing the mesh times `scale`)."""
-    chosen = {"prior": timed(Rigger(skinning="prior").weights), "straight line": timed(straight_line_prior)}
+    """The prior always; diffusion given a checkpoint, Blender's bone heat given a bpy Python (Blender
+    seeing the mesh times `scale`)."""
+    chosen = {"prior": timed(Rigger(skinning="prior").weights)}
     if checkpoint is not None:
         rigger = Rigger(skinning="diffusion", skinning_checkpoint=checkpoint)
         rigger.skinning_model  # loaded before the first model is timed
@@ -127,16 +118,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_model_option(parser)
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--every", type=int, default=1, help="only every Nth model by sorted name")
     parser.add_argument("--json", type=Path)
     add_bone_heat_options(parser)
     args = parser.parse_args()
     checkpoint = chosen_checkpoint(args.model)
     chosen = methods(checkpoint, bpy_python(args.bpy_python), args.bone_heat_scale)
 
-    names = sorted(p.name[: -len("_rig.txt")] for p in args.data.glob("*_rig.txt"))
+    names = sorted(p.name[: -len("_rig.txt")] for p in args.data.glob("*_rig.txt"))[:: args.every]
     evaluate(args.data, names[0], chosen)  # first calls pay for lazy initialization (torch, scipy): not timed
     rows = {name: evaluate(args.data, name, chosen) for name in names}
-    mean = {key: {m: float(np.mean([row[key][m] for row in rows.values()])) for m in METRICS} for key in chosen}
     # Per method, each model's count of vertices left with no weight.
     unweighted = {key: [row[key]["unweighted"] for row in rows.values()] for key in chosen}
 
@@ -149,24 +140,44 @@ def main() -> None:
         for name, row in rows.items():
             table.add_row(name, str(row["vertices"]), str(row["joints"]), str(row["parts"]),
                           *formatted(row[key]), str(row[key]["unweighted"]))
-        table.add_row("mean", "", "", "", *formatted(mean[key]), f"{np.mean(unweighted[key]):.1f}")
+        table.add_row("mean", "", "", "", *formatted(mean_of(rows.values(), key)), f"{np.mean(unweighted[key]):.1f}")
         console.print(table)
 
-    table = Table(title=f"mean over {len(rows)} models, ground-truth skeletons")
-    for column in ("method", "prec%", "rec%", "L1", "deform", "s", "unweighted", "on models", "L1 / prior",
-                   "deform / prior", "s / prior"):
-        table.add_column(column, justify="left" if column == "method" else "right")
-    base = mean["prior"]
-    for key in chosen:
-        m = mean[key]
-        table.add_row(key, *formatted(m), str(sum(unweighted[key])), str(np.count_nonzero(unweighted[key])),
-                      f"{m['avg_l1'] / base['avg_l1']:.2f}", f"{m['deformation'] / base['deformation']:.2f}",
-                      f"{m['seconds'] / base['seconds']:.2f}")
-    console.print(table)
+    groups = {"all": list(rows.values()), "one part": [row for row in rows.values() if row["parts"] == 1],
+              "multi-part": [row for row in rows.values() if row["parts"] > 1]}
+    for group, members in groups.items():
+        if members:
+            console.print(summary(f"{group}: mean over {len(members)} models, ground-truth skeletons", members, chosen))
     print(FOOTNOTE)
     if args.json:
         label = checkpoint and checkpoint_label(checkpoint)
+        mean = {key: mean_of(rows.values(), key) for key in chosen}
         args.json.write_text(json.dumps({"checkpoint": label, "models": rows, "mean": mean}, indent=1))
+
+
+def mean_of(rows, key: str) -> dict[str, float]:
+    """Method `key`'s mean of each metric over `rows`."""
+    return {m: float(np.mean([row[key][m] for row in rows])) for m in METRICS}
+
+
+def summary(title: str, rows: list[dict], chosen: dict[str, Method]) -> Table:
+    """Each method's means over `rows`, their ratios to the prior's, and on how many of the models it
+    beats the prior on L1, on deformation, and on both."""
+    table = Table(title=title)
+    for column in ("method", "prec%", "rec%", "L1", "deform", "s", "unweighted", "on models", "L1 / prior",
+                   "deform / prior", "s / prior", "wins L1/deform/both"):
+        table.add_column(column, justify="left" if column == "method" else "right")
+    base = mean_of(rows, "prior")
+    for key in chosen:
+        m = mean_of(rows, key)
+        unweighted = [row[key]["unweighted"] for row in rows]
+        l1 = [row[key]["avg_l1"] < row["prior"]["avg_l1"] for row in rows]
+        deform = [row[key]["deformation"] < row["prior"]["deformation"] for row in rows]
+        wins = f"{sum(l1)}/{sum(deform)}/{sum(a and b for a, b in zip(l1, deform))}"
+        table.add_row(key, *formatted(m), str(sum(unweighted)), str(np.count_nonzero(unweighted)),
+                      f"{m['avg_l1'] / base['avg_l1']:.2f}", f"{m['deformation'] / base['deformation']:.2f}",
+                      f"{m['seconds'] / base['seconds']:.2f}", "" if key == "prior" else wins)
+    return table
 
 
 def formatted(metrics: dict[str, float]) -> list[str]:

@@ -60,7 +60,7 @@ def up_path() -> Path:
 def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
     """A checkpoint's model weights and the model config it was trained with, less its `kind`,
     which must be `kind` (a skinning file given for a skeleton model is the user's to fix)."""
-    import torch  # on use: rigging to a given skeleton with the geodesic weights never loads torch
+    import torch  # on use: rigging to a given skeleton with the prior's weights never loads torch
 
     state = torch.load(path, map_location="cpu", weights_only=True)
     config = dict(state["model_config"])

@@ -15,7 +15,7 @@ from rigcli.models import skeleton_path, skinning_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
-from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.skinning.heat import skinning_prior
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
@@ -89,9 +89,9 @@ class Rigger:
         return Rig(mesh, skeleton, self.weights(mesh, skeleton))
 
     def weights(self, mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
-        """`(V,J)` skinning weights: the geodesic prior, refined by the diffusion model unless
+        """`(V,J)` skinning weights: the bone heat prior, refined by the diffusion model unless
         `skinning` is "prior"."""
-        prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
         if self.skinning == "prior":
             return prior
         from rigcli.skinning.predict import diffusion_weights

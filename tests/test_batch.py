@@ -1,7 +1,7 @@
 """`rig-batch` as a user meets it: bad files reported and passed over, hung and killed workers
 replaced, interrupted batches resumed, whole outputs or none, and the same on Ray.
 
-The models are skinned with the geodesic prior to the example's own skeleton (`--skinning prior
+The models are skinned with the bone heat prior to the example's own skeleton (`--skinning prior
 --skeletons`), so each takes seconds. A
 named pipe stands in for a file that hangs its reader (as on a stalled network mount): opening it
 blocks until someone writes, and only a glTF reader opens it (trimesh refuses non-regular files).

@@ -19,7 +19,7 @@ from rigcli.models import skinning_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh
 from rigcli.skinning.diffusion import DDPMSchedule
-from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.skinning.heat import skinning_prior
 from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
 from rigcli.skinning import predict
 from rigcli.skinning.predict import candidate_joints, diffusion_weights, load_denoiser
@@ -124,7 +124,7 @@ def test_candidates_are_the_prior_joints_with_their_parents_and_children() -> No
 def test_weights_are_nonnegative_rows_of_one_and_big_skeletons_keep_the_prior() -> None:
     mesh = load_mesh(EXAMPLES / "mannequin.obj")
     skeleton = read_rignet(EXAMPLES / "mannequin_rig.txt")[0]
-    prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+    prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
     weights = diffusion_weights(mesh, skeleton, prior, scrambled(TINY))
     assert weights.shape == prior.shape
     assert weights.min() >= 0
@@ -149,7 +149,7 @@ def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_mode
                      np.vstack([mannequin.faces, box.faces + len(mannequin.vertices)]))
     model = scrambled(TINY)
     for mesh, one_part in ((mannequin, True), (two_parts, False)):
-        prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
         blended = diffusion_weights(mesh, skeleton, prior, model)
         monkeypatch.setattr(predict, "ONE_PART_TRUST", 1.0)
         alone = diffusion_weights(mesh, skeleton, prior, model)
@@ -165,7 +165,7 @@ def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
     # A 13-part robot from the test set, never trained on: the prior's L1 there is 1.44, the worst but two.
     mesh = load_mesh(RIGGED / "godot_platformer_enemy.obj")
     skeleton, truth = read_rignet(RIGGED / "godot_platformer_enemy_rig.txt", len(mesh.vertices))
-    prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+    prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
     cube = UnitCube.fit(mesh.vertices)
     before = skinning_metrics(prior, truth, skeleton, mesh.vertices, cube)
     after = skinning_metrics(diffusion_weights(mesh, skeleton, prior, load_denoiser(skinning_path())), truth, skeleton,

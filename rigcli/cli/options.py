@@ -24,7 +24,7 @@ def rigger_options(command: Callable) -> Callable:
                      help="Skeletons the transformer draws, keeping the curve skeleton's joints they agree on; "
                           "1 decodes greedily, as the paper."),
         click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
-                     help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
+                     help="Weights: the bone heat prior, or the diffusion model's refinement of it "
                           "(needs a trained weights/skinning.pt)."),
     ]
     for option in reversed(options):  # click lists options in the order their decorators are written

@@ -117,7 +117,7 @@ def skeleton(data: Path, out: Path | None, ordering: str, device: str, points: i
 @click.option("--queries", default=QUERIES, show_default=True,
               help="Points per sample where the clean weights are supervised.")
 @click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
-@click.option("--workers", default=2, show_default=True, help="Processes computing the geodesic priors.")
+@click.option("--workers", default=2, show_default=True, help="Processes computing the skinning priors.")
 def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, queries: int,
          max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, init: Path | None,
          **train_options) -> None:

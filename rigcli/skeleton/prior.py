@@ -3,7 +3,7 @@
 From 4,096 points alone the transformer learns only slowly where the limbs are (after 4,300 CPU
 steps it mostly reads the model's height); the curve skeleton of `geometric.py` finds them in a
 fraction of a second. A guided model gets those bones as extra tokens and learns where artists put
-joints relative to them, as the skinning model learns the residual to its geodesic prior.
+joints relative to them, as the skinning model learns the residual to its bone heat prior.
 """
 
 from __future__ import annotations

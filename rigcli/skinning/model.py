@@ -13,7 +13,7 @@ Joint slots are handled symmetrically: a point's value vector enters as the sum 
 each joint's embedding, and a (point, joint) output comes from that point's feature, that joint's
 token and where the point lies relative to that joint and its bone, so the network cannot tie
 meaning to a slot's index, and an unused slot (masked) is exactly inert. The output is the
-residual to the geodesic prior, in the [-1, 1] range the diffusion runs in.
+residual to the bone heat prior, in the [-1, 1] range the diffusion runs in.
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ class SkinningDenoiser(nn.Module):
 
         `points` `(B,N,POINT_COLUMNS)` surface points with normals and part features, `shape` their
         `self.shape(points)` tokens (the same at every diffusion level, so a sampler computes them
-        once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)` the geodesic prior in [0, 1],
+        once), `noised` `(B,N,J)` f_t there, `prior` `(B,N,J)` the bone heat prior in [0, 1],
         `joints` and `parents` `(B,J,3)` each joint's position and its parent's (the root's own),
         `mask` `(B,J)` the slots in use, `t` `(B,)` the diffusion level.
         """

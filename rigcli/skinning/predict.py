@@ -1,4 +1,4 @@
-"""Skinning weights for a mesh and its skeleton from the trained denoiser, on top of the geodesic prior."""
+"""Skinning weights for a mesh and its skeleton from the trained denoiser, on top of the bone heat prior."""
 
 from __future__ import annotations
 
@@ -116,13 +116,13 @@ def sample_weights(
 def diffusion_weights(
     mesh: Mesh, skeleton: Skeleton, prior: np.ndarray, model: SkinningDenoiser, seed: int = 0
 ) -> np.ndarray:
-    """`(V,J)` weights for the mesh's vertices given its skeleton and geodesic prior `(V,J)`; on a
+    """`(V,J)` weights for the mesh's vertices given its skeleton and bone heat prior `(V,J)`; on a
     one-part mesh, blended with the prior (see `ONE_PART_TRUST`).
 
     A skeleton with more joints than the model has slots keeps the prior.
     """
     if len(skeleton) > model.config.max_joints:
-        log.warning("the skeleton has %d joints, more than the skinning model's %d: using the geodesic prior",
+        log.warning("the skeleton has %d joints, more than the skinning model's %d: using the bone heat prior",
                     len(skeleton), model.config.max_joints)
         return prior
     points, cube = prepare_points(mesh.vertices, mesh.faces, seed=seed)

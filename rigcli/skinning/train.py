@@ -1,6 +1,6 @@
 """Training the skinning denoiser on dataset shards: examples with their priors, noised batches, validation.
 
-Each shard sample becomes surface points carrying the artist's weights and the geodesic prior, both
+Each shard sample becomes surface points carrying the artist's weights and the bone heat prior, both
 copied from each point's nearest vertex (as the paper). Conditioning uses the ground-truth skeleton.
 The schedule noises the weights here, on the data side; the denoiser only ever sees the result.
 """
@@ -23,7 +23,7 @@ from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.errors import InputError
 from rigcli.io.npz import Sample
 from rigcli.skinning.diffusion import DDPMSchedule
-from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.skinning.heat import skinning_prior
 from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
 from rigcli.skinning.parts import part_features
 from rigcli.skinning.predict import candidate_joints, sample_weights
@@ -53,7 +53,7 @@ def skin_example(sample: Sample) -> SkinExample:
     """The sample's stored points with the part features, weights and prior of each one's nearest vertex."""
     rig = sample.rig
     weights = rig.weights.toarray() if hasattr(rig.weights, "toarray") else np.asarray(rig.weights)
-    prior = geodesic_prior(rig.mesh.vertices, rig.mesh.faces, rig.skeleton)
+    prior = skinning_prior(rig.mesh.vertices, rig.mesh.faces, rig.skeleton)
     rng = np.random.default_rng(zlib.crc32(sample.uuid.encode()))
     points = sample.points[rng.choice(len(sample.points), min(STORED_POINTS, len(sample.points)), replace=False)]
     nearest = scipy.spatial.cKDTree(rig.mesh.vertices).query(points[:, :3])[1]
@@ -76,7 +76,7 @@ def load_examples(data: Path, max_joints: int, exclude: tuple[str, ...], max_sam
     samples = list(itertools.islice(usable, max_samples))
     if not samples:
         raise InputError(f"no usable skinning samples under {data}")
-    log.info("computing geodesic priors for %d samples", len(samples))
+    log.info("computing skinning priors for %d samples", len(samples))
     with ProcessPoolExecutor(workers) as pool:
         examples = list(pool.map(skin_example, samples, chunksize=8))
     torch.save(examples, cache)
