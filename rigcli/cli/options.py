@@ -22,7 +22,7 @@ def rigger_options(command: Callable) -> Callable:
                      help="Skeleton: the curve skeleton thinned and moved by the learned joint selector, "
                           "or the geometric curve skeleton alone (no model)."),
         click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
-                     help="Weights: the volumetric geodesic prior, or the diffusion model's refinement of it "
+                     help="Weights: the bone heat prior, or the diffusion model's refinement of it "
                           "(needs a trained weights/skinning.pt)."),
     ]
     for option in reversed(options):  # click lists options in the order their decorators are written
