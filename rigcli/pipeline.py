@@ -12,6 +12,7 @@ import numpy as np
 
 from rigcli.errors import RigcliError
 from rigcli.models import skeleton_path, skinning_path, up_path
+from rigcli.preprocess import proxy
 from rigcli.preprocess.orient import up_turn
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
@@ -56,9 +57,16 @@ class Rigger:
     skinning_checkpoint: Path | None = None
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
-        """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model generates."""
+        """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model
+        generates. A mesh of more than `PROXY_FACES` faces is rigged on its decimated proxy, whose
+        weights are then carried to every vertex."""
         mesh = self.upright(mesh)
-        return self.bind(mesh, self.skeleton(mesh, skeleton))
+        if len(mesh.faces) <= proxy.PROXY_FACES:
+            return self.bind(mesh, self.skeleton(mesh, skeleton))
+        stand_in = Mesh(*proxy.decimate(mesh.vertices, mesh.faces, proxy.PROXY_FACES), name=mesh.name, turn=mesh.turn)
+        rig = self.bind(stand_in, self.skeleton(stand_in, skeleton))
+        weights = proxy.carry_weights(stand_in.vertices, stand_in.faces, rig.weights, mesh.vertices, mesh.faces)
+        return Rig(mesh, rig.skeleton, weights)
 
     def upright(self, mesh: Mesh) -> Mesh:
         """`mesh` turned so that its up axis, as `up` names it or the up scorer finds it, is +Y;
