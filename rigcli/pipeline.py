@@ -65,7 +65,7 @@ class Rigger:
             return self.bind(mesh, self.skeleton(mesh, skeleton))
         stand_in = Mesh(*proxy.decimate(mesh.vertices, mesh.faces, proxy.PROXY_FACES), name=mesh.name, turn=mesh.turn)
         rig = self.bind(stand_in, self.skeleton(stand_in, skeleton))
-        weights = proxy.carry_weights(stand_in.vertices, stand_in.faces, rig.weights, mesh.vertices, mesh.faces)
+        weights = proxy.carry_weights(stand_in.vertices, stand_in.faces, rig.dense_weights(), mesh.vertices, mesh.faces)
         return Rig(mesh, rig.skeleton, weights)
 
     def upright(self, mesh: Mesh) -> Mesh:

@@ -1,8 +1,9 @@
 """A decimated stand-in for a mesh too large to rig whole, and the way its weights come back.
 
-Every stage of rigging reads the shape, not the tessellation: a quadric-decimated proxy of
-`PROXY_FACES` triangles is rigged instead, and each original vertex takes the weights of its
-closest point on the proxy's surface, on a triangle of its own connected part.
+The skeleton and the weights follow the shape, which a million triangles describe little better than
+fifty thousand, at many times the cost: a quadric-decimated proxy of `PROXY_FACES` triangles is
+rigged instead, and each original vertex takes the weights of its closest point on the proxy's
+surface, on a triangle of its own connected part.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from scipy.sparse.csgraph import connected_components
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.skinning.parts import weld
 
-# Meshes with more faces than this are rigged on a proxy of this many.
+# Meshes with more faces than this are rigged on a proxy of this many: more than any mesh the models
+# were trained and tuned on has, so those are rigged as they were.
 PROXY_FACES = 50_000
 
 # The decimator refuses collapses in flat regions, where a quadric has no unique minimum; a jitter
