@@ -5,7 +5,7 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from conftest import RIGGED, requires_shared
+from conftest import RIGGED, assert_rigcheck_passes, requires_rigcheck, requires_shared
 from rigcli.export.glb import write_glb
 from rigcli.io.gltf_rig import read_gltf_rig
 from rigcli.io.mesh import load_mesh
@@ -66,21 +66,35 @@ def test_a_flat_subdivided_mesh_decimates_to_its_budget_on_its_surface_and_parts
     assert len(np.unique(proxy.vertex_parts(len(proxy_vertices), proxy_faces))) <= parts
 
 
-@requires_shared
-def test_a_mesh_over_the_budget_is_rigged_on_its_proxy_and_written_with_every_vertex_weighted(tmp_path, monkeypatch):
+def rigged_on_a_proxy(monkeypatch):
+    """Female_Casual rigged to its artist's skeleton with the budget lowered to half its faces."""
     mesh, skeleton, _ = artist_rig("quaternius_Female_Casual")
     monkeypatch.setattr(proxy, "PROXY_FACES", len(mesh.faces) // 2)
     proxies = []
     decimate = proxy.decimate
     monkeypatch.setattr(proxy, "decimate", lambda *args: proxies.append(decimate(*args)) or proxies[-1])
     rig = Rigger(skinning="prior").rig(mesh, skeleton)
-    assert len(proxies[0][1]) <= len(mesh.faces) // 2
+    assert len(proxies) == 1 and len(proxies[0][1]) <= len(mesh.faces) // 2
+    return mesh, skeleton, rig
+
+
+@requires_shared
+def test_a_mesh_over_the_budget_is_rigged_on_its_proxy_and_written_with_every_vertex_weighted(tmp_path, monkeypatch):
+    mesh, skeleton, rig = rigged_on_a_proxy(monkeypatch)
     write_glb(tmp_path / "rig.glb", rig)
     written = read_gltf_rig(tmp_path / "rig.glb")
     assert np.allclose(written.mesh.vertices, mesh.vertices, atol=1e-5)
     weights = written.dense_weights()
     assert weights.shape == (len(mesh.vertices), len(skeleton))
     assert np.allclose(weights.sum(axis=1), 1, atol=1e-5)
+
+
+@pytest.mark.slow
+@requires_shared
+@requires_rigcheck
+def test_rigcheck_accepts_a_rig_made_on_a_proxy(tmp_path, monkeypatch):
+    write_glb(tmp_path / "rig.glb", rigged_on_a_proxy(monkeypatch)[2])
+    assert_rigcheck_passes(tmp_path / "rig.glb", tmp_path / "report.json")
 
 
 @requires_shared
