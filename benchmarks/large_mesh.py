@@ -2,12 +2,13 @@
 
     python benchmarks/large_mesh.py [--sizes 1m,100k] [--whole] [--generated] [--rigcheck]
 
-Each mesh is an artist rig of ../shared/data/rigged subdivided (every triangle into four, the artist's
-weights interpolated along the edges) to the size, so the artist's skeleton and weights hold on
-every vertex. Each run is `Rigger.rig` with the default skinning in a fresh process, timed with its
-peak resident memory (the whole process's, from the call's start; peak_memory.py): with the artist's
-skeleton given, on the proxy, and with `--whole` on the whole mesh (slow: minutes at 1M faces);
-with `--generated`, also with the skeleton the default models generate, on the proxy. Quality is
+Each mesh is an artist rig of ../shared/data/rigged subdivided (every triangle into four, the
+artist's weights interpolated along the edges) to the size, so the artist's skeleton and weights
+hold on every vertex. Each run is `Rigger.rig` with the default skinning in a fresh process, timed
+(wall and processor time) with its peak resident memory (the whole process's, from the call's
+start; peak_memory.py): with the artist's skeleton given, on the proxy, and with `--whole` on the
+whole mesh (slow: minutes at 1M faces); with `--generated`, also with the skeleton the default
+models generate, on the proxy. Quality is
 the deformation error (rigcli.eval.skinning, in the unit cube) against the artist's weights, of the
 weights carried to the full mesh and of the proxy's own weights on the proxy (the artist's there
 are those of each proxy vertex's nearest original vertex); acceptance: the first within 10% of the
@@ -75,8 +76,10 @@ def run(size: str, whole: bool, given: bool, glb: Path | None) -> dict:
     rigger = Rigger()
     # The models are loaded beforehand, as a batch worker keeps them.
     _ = rigger.skinning_model, *(() if given else (rigger.skeleton_model, rigger.joint_selector))
+    cpu = time.process_time()
     rig, seconds, _ = measured(rigger.rig, mesh, skeleton if given else None)
-    result = {"faces": len(mesh.faces), "seconds": seconds, "peak": status_mib("VmHWM")}
+    cpu = time.process_time() - cpu
+    result = {"faces": len(mesh.faces), "seconds": seconds, "cpu": cpu, "peak": status_mib("VmHWM")}
     if "proxy" in seen:
         result["proxy faces"] = len(seen["proxy"][1])
     if glb is not None:
@@ -108,7 +111,7 @@ def main() -> None:
     args = parser.parse_args()
 
     table = Table(title=f"Rigger.rig, default skinning; proxy of {proxy.PROXY_FACES} faces above that")
-    for column in ("mesh", "faces", "skeleton", "rigged", "s", "peak MiB", "write s", "deformation",
+    for column in ("mesh", "faces", "skeleton", "rigged", "s", "CPU s", "peak MiB", "write s", "deformation",
                    "proxy's own", "ratio", "rigcheck"):
         table.add_column(column, justify="left" if column in ("mesh", "skeleton", "rigged") else "right")
     runs = [(True, False)] + [(True, True)] * args.whole + [(False, False)] * args.generated
@@ -127,14 +130,15 @@ def main() -> None:
                     f"{MESHES[size][0]} ×{4 ** MESHES[size][1]}", str(result["faces"]),
                     "artist's" if given else "generated",
                     "whole" if whole else f"proxy, {result['proxy faces']} faces",
-                    f"{result['seconds']:.1f}", f"{result['peak']:.0f}",
+                    f"{result['seconds']:.1f}", f"{result['cpu']:.1f}", f"{result['peak']:.0f}",
                     f"{result['write']:.1f}" if "write" in result else "",
                     "" if full is None else f"{full:.5f}", "" if own is None else f"{own:.5f}",
                     "" if full is None or own is None else f"{full / own:.3f}", checked,
                 )
                 print(f"{size}, whole {whole}, given {given}: {result}", flush=True)  # runs take minutes
     Console(width=160).print(table)
-    print("s: the rig call alone (mesh in memory, models loaded); peak MiB: the process's, from the call's start; "
+    print("s: the rig call alone (mesh in memory, models loaded); CPU s: its processor time, all threads (on a busy "
+          "machine, closer to an idle one's wall time); peak MiB: the process's, from the call's start; "
           "deformation: mean distance in the unit cube over 10 random poses, against the artist's weights")
 
 
