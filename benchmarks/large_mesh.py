@@ -8,11 +8,11 @@ hold on every vertex. Each run is `Rigger.rig` with the default skinning in a fr
 (wall and processor time) with its peak resident memory (the whole process's, from the call's
 start; peak_memory.py): with the artist's skeleton given, on the proxy, and with `--whole` on the
 whole mesh (slow: minutes at 1M faces); with `--generated`, also with the skeleton the default
-models generate, on the proxy. Quality is
-the deformation error (rigcli.eval.skinning, in the unit cube) against the artist's weights, of the
-weights carried to the full mesh and of the proxy's own weights on the proxy (the artist's there
-are those of each proxy vertex's nearest original vertex); acceptance: the first within 10% of the
-second. `--rigcheck` writes the proxy run's GLB and runs ../shared/tools/rigcheck on it.
+models generate, on the proxy. Quality is the deformation error (rigcli.eval.skinning, in the unit
+cube) against the artist's weights, of the weights carried to the full mesh and of the proxy's own
+weights on the proxy (the artist's there are those of each proxy vertex's nearest original
+vertex); acceptance: the first within 10% of the second. `--rigcheck` writes the proxy runs' GLBs
+and runs ../shared/tools/rigcheck on them.
 """
 
 from __future__ import annotations
