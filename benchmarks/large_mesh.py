@@ -74,8 +74,7 @@ def run(size: str, whole: bool, given: bool, glb: Path | None) -> dict:
 
     proxy.carry_weights = carry_and_keep
     rigger = Rigger()
-    # The models are loaded beforehand, as a batch worker keeps them.
-    _ = rigger.skinning_model, *(() if given else (rigger.skeleton_model, rigger.joint_selector))
+    rigger.rig(load_mesh(RIGGED / f"{MESHES[size][0]}.obj"), skeleton if given else None)  # loads the models
     cpu = time.process_time()
     rig, seconds, _ = measured(rigger.rig, mesh, skeleton if given else None)
     cpu = time.process_time() - cpu
