@@ -13,7 +13,9 @@ from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.export.formats import ANIMATED, SUFFIXES, check_output, write_rig
 from rigcli.export.preview import image_format, render_preview
+from rigcli.export.retarget import motion_roles, retarget
 from rigcli.io.atomic import all_or_none, check_not_input, check_writable
+from rigcli.io.bvh import read_bvh
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.pipeline import NAMINGS, ModelMissing, Rigger
@@ -34,6 +36,8 @@ log = logging.getLogger("rigcli")
               help="Joints per vertex in the written files (top-k, renormalized).")
 @click.option("--demo-animation", is_flag=True,
               help="Add a two-second looping clip that bends every joint (.glb, .gltf and .fbx outputs).")
+@click.option("--motion", "motion_path", type=click.Path(path_type=Path), metavar="CLIP.bvh",
+              help="Play this BVH motion capture on the rig (a humanoid), matched by joint names (.glb, .gltf and .fbx outputs).")
 @click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
 @click.option("--preview", type=click.Path(path_type=Path),
@@ -41,8 +45,8 @@ log = logging.getLogger("rigcli")
 @rigger_options
 @all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
-            preview: Path | None) -> int:
+            up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, motion_path: Path | None,
+            naming: str, preview: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
         raise click.UsageError("give an output with -o OUT (or --skeleton-only OUT_rig.txt, --preview OUT.png)")
@@ -59,13 +63,19 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     for path in (*outputs, skeleton_only, preview):
         if path is not None:
             check_not_input(path, (input_path, skeleton))
-    if demo_animation and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
-        log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
+    if motion_path is not None and demo_animation:
+        raise click.UsageError("--motion and --demo-animation both give the clip: choose one")
+    motion = read_bvh(motion_path) if motion_path is not None else None
+    if motion is not None:
+        motion_roles(motion)  # a clip that is no humanoid's fails now, not after the rigging
+    if (demo_animation or motion) and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
+        log.warning("%s: only .glb, .gltf and .fbx outputs carry the clip", "--motion" if motion else "--demo-animation")
     start = time.perf_counter()
     rigger = Rigger(ordering, seed, skinning, generator, draws, naming, up)
     try:
         mesh = rigger.upright(load_mesh(input_path))
         bones = rigger.skeleton(mesh, read_rignet(skeleton)[0] if skeleton is not None else None)
+        clip = retarget(motion, bones, name=motion_path.stem) if motion is not None else None
         if skeleton_only is not None:
             write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
             log.info("wrote %s", skeleton_only)
@@ -76,7 +86,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         click.echo(f"rig: {error}", err=True)
         return EXIT_UNAVAILABLE
     for path in outputs:
-        write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation)
+        write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation, motion=clip)
     if preview is not None:
         render_preview(rig, preview)
     log.info(

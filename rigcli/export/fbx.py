@@ -1,5 +1,5 @@
 """Rigged binary FBX: the mesh with its materials and embedded textures, one LimbNode per joint, one skin,
-and optionally the demo clip (`rigcli.export.animation`) as an animation stack.
+and optionally an animation (the demo clip or a motion, `rigcli.export.animation`) as an animation stack.
 
 The file is Y-up in metres, the rig's own frame, and says so in GlobalSettings (UpAxis Y,
 UnitScaleFactor 100 cm), so Blender, Unity, Unreal and Maya bring it in upright and at its size.
@@ -19,7 +19,7 @@ from PIL import Image
 from scipy.spatial.transform import Rotation
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
-from rigcli.export.animation import demo_clip
+from rigcli.export.animation import Clip, chosen_clip
 from rigcli.export.fbx_binary import Node, encode_file
 from rigcli.export.glb import encode_image, image_key, unit_normals, vertex_colors
 from rigcli.io.atomic import atomic_output
@@ -33,22 +33,28 @@ TEXTURE_SLOTS = {
     "emissiveTexture": "EmissiveColor",
 }
 TICKS_PER_SECOND = 46_186_158_000  # FBX's unit of time (KTime)
-FRAMES_24 = 11  # GlobalSettings TimeMode for 24 frames a second: the demo clip's keys fall on frames
+TIME_MODES = {24.0: 11, 30.0: 6}  # GlobalSettings TimeMode for these frames a second; others are custom
+CUSTOM_TIME_MODE = 14
 LINEAR_KEYS = 0x4  # KeyAttrFlags: linear interpolation between keys
 
 
-def write_fbx(path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> None:
+def write_fbx(
+    path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False,
+    motion: Clip | None = None,
+) -> None:
     """Write `rig` atomically as binary FBX 7.4 with its textures embedded.
 
     Each vertex keeps its `max_influences` strongest joints, renormalized to sum to 1.
-    `demo_animation` adds the demo clip as the animation stack "demo".
+    `demo_animation` adds the demo clip as the animation stack "demo", and `motion` that clip instead.
     """
-    data = encode_file(to_fbx(rig, max_influences, demo_animation), creator="rigcli")
+    data = encode_file(to_fbx(rig, max_influences, demo_animation, motion), creator="rigcli")
     with atomic_output(path) as temporary:
         temporary.write_bytes(data)
 
 
-def to_fbx(rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> list[Node]:
+def to_fbx(
+    rig: Rig, max_influences: int = 4, demo_animation: bool = False, motion: Clip | None = None
+) -> list[Node]:
     """The file's top-level nodes after its header."""
     if max_influences < 1:
         raise ValueError(f"max_influences must be at least 1, got {max_influences}")
@@ -63,12 +69,12 @@ def to_fbx(rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> l
     bones = scene.skeleton(rig.skeleton)
     scene.skin(geometry, bones, rig, max_influences)
     scene.bind_pose(mesh_model, bones, rig.skeleton)
-    take, length = "", np.int64(0)
-    if demo_animation:
-        times, rotations = demo_clip(rig.skeleton.joints, rig.skeleton.parents)
-        take, length = "demo", scene.animation("demo", bones, times, rotations)
+    take, length, fps = "", np.int64(0), 24.0
+    clip = chosen_clip(rig.skeleton, demo_animation, motion)
+    if clip is not None:
+        take, length, fps = clip.name, scene.animation(clip, bones, rig.skeleton), clip.fps
     return [
-        global_settings(length),
+        global_settings(length, fps),
         documents(),
         Node("References"),
         scene.definitions(),
@@ -83,8 +89,8 @@ def properties(*entries: tuple) -> Node:
     return Node("Properties70", children=[Node("P", list(entry)) for entry in entries])
 
 
-def global_settings(length: np.int64) -> Node:
-    """The file's axes and unit, and its timeline: 24 frames a second, from 0 to `length` (KTime)."""
+def global_settings(length: np.int64, fps: float = 24.0) -> Node:
+    """The file's axes and unit, and its timeline: `fps` frames a second, from 0 to `length` (KTime)."""
     # Y up, Z front, X right (right-handed) and 1 unit = 100 cm, for both the file and its "original".
     axes = [("UpAxis", 1), ("UpAxisSign", 1), ("FrontAxis", 2), ("FrontAxisSign", 1), ("CoordAxis", 0),
             ("CoordAxisSign", 1), ("OriginalUpAxis", 1), ("OriginalUpAxisSign", 1)]
@@ -95,10 +101,10 @@ def global_settings(length: np.int64) -> Node:
             *[(name, "int", "Integer", "", value) for name, value in axes],
             ("UnitScaleFactor", "double", "Number", "", 100.0),
             ("OriginalUnitScaleFactor", "double", "Number", "", 100.0),
-            ("TimeMode", "enum", "", "", FRAMES_24),
+            ("TimeMode", "enum", "", "", TIME_MODES.get(float(fps), CUSTOM_TIME_MODE)),
             ("TimeSpanStart", "KTime", "Time", "", np.int64(0)),
             ("TimeSpanStop", "KTime", "Time", "", length),
-            ("CustomFrameRate", "double", "Number", "", 24.0),
+            ("CustomFrameRate", "double", "Number", "", float(fps)),
         )
     )
     return settings
@@ -292,39 +298,46 @@ class Scene:
             self.connect(cluster, skin)
             self.connect(bone, cluster)
 
-    def animation(self, name: str, bones: list[np.int64], times: np.ndarray, rotations: np.ndarray) -> np.int64:
-        """An animation stack turning each moving bone through its local rotations `(K,J,4)` (x, y, z, w
-        quaternions) at `times` `(K,)` seconds, as keys on its Lcl Rotation in Euler XYZ degrees
-        (FBX's default order: X applied first). Returns the stack's length in KTime."""
-        ticks = np.round(np.asarray(times) * TICKS_PER_SECOND).astype(np.int64)
-        stack = self.add("AnimationStack", name, "", [properties(*(
+    def animation(self, clip: Clip, bones: list[np.int64], skeleton: Skeleton) -> np.int64:
+        """An animation stack taking each moving bone through the clip's local rotations, as keys on its
+        Lcl Rotation in Euler XYZ degrees (FBX's default order: X applied first), and its translations
+        on Lcl Translation. Returns the stack's length in KTime."""
+        ticks = np.round(np.asarray(clip.times) * TICKS_PER_SECOND).astype(np.int64)
+        stack = self.add("AnimationStack", clip.name, "", [properties(*(
             (f"{span}{end}", "KTime", "Time", "", tick)
             for span in ("Local", "Reference") for end, tick in (("Start", ticks[0]), ("Stop", ticks[-1]))))],
             name_class="AnimStack")
         layer = self.add("AnimationLayer", "BaseLayer", "", [], name_class="AnimLayer")
         self.connect(layer, stack)
-        keys, joints = rotations.shape[:2]
-        degrees = Rotation.from_quat(rotations.reshape(-1, 4)).as_euler("xyz", degrees=True).reshape(keys, joints, 3)
-        for bone, curves in zip(bones, degrees.transpose(1, 2, 0)):  # curves: (3, K) per bone
-            if not curves.any():
-                continue
-            node = self.add("AnimationCurveNode", "R", "", [properties(
-                *((f"d|{axis}", "Number", "", "A", float(curve[0])) for axis, curve in zip("XYZ", curves)))],
-                name_class="AnimCurveNode")
-            self.connect(node, layer)
-            self.connect(node, bone, "Lcl Rotation")
-            for axis, curve in zip("XYZ", curves):
-                uid = self.add("AnimationCurve", "", "", [
-                    Node("Default", [float(curve[0])]),
-                    Node("KeyVer", [4009]),
-                    Node("KeyTime", [ticks]),
-                    Node("KeyValueFloat", [curve.astype(np.float32)]),
-                    Node("KeyAttrFlags", [np.array([LINEAR_KEYS], np.int32)]),
-                    Node("KeyAttrDataFloat", [np.zeros(4, np.float32)]),
-                    Node("KeyAttrRefCount", [np.array([keys], np.int32)]),
-                ], name_class="AnimCurve")
-                self.connect(uid, node, f"d|{axis}")
+        keys, joints = clip.rotations.shape[:2]
+        euler = Rotation.from_quat(clip.rotations.reshape(-1, 4)).as_euler("xyz", degrees=True)
+        # Unwrapped, so that keys interpolate the short way round rather than through a spin at ±180°.
+        degrees = np.unwrap(euler.reshape(keys, joints, 3), period=360.0, axis=0)
+        for joint in clip.rotating():
+            self.curves(layer, bones[joint], "R", "Lcl Rotation", ticks, degrees[:, joint].T)
+        for joint in clip.translating(skeleton):
+            self.curves(layer, bones[joint], "T", "Lcl Translation", ticks, clip.translations[:, joint].T)
         return ticks[-1]
+
+    def curves(self, layer: np.int64, bone: np.int64, name: str, target: str, ticks: np.ndarray,
+               curves: np.ndarray) -> None:
+        """A curve node driving the bone's property `target` through `curves` `(3,K)` (X, Y, Z) at `ticks`."""
+        node = self.add("AnimationCurveNode", name, "", [properties(
+            *((f"d|{axis}", "Number", "", "A", float(curve[0])) for axis, curve in zip("XYZ", curves)))],
+            name_class="AnimCurveNode")
+        self.connect(node, layer)
+        self.connect(node, bone, target)
+        for axis, curve in zip("XYZ", curves):
+            uid = self.add("AnimationCurve", "", "", [
+                Node("Default", [float(curve[0])]),
+                Node("KeyVer", [4009]),
+                Node("KeyTime", [ticks]),
+                Node("KeyValueFloat", [curve.astype(np.float32)]),
+                Node("KeyAttrFlags", [np.array([LINEAR_KEYS], np.int32)]),
+                Node("KeyAttrDataFloat", [np.zeros(4, np.float32)]),
+                Node("KeyAttrRefCount", [np.array([len(ticks)], np.int32)]),
+            ], name_class="AnimCurve")
+            self.connect(uid, node, f"d|{axis}")
 
     def bind_pose(self, mesh_model: np.int64, bones: list[np.int64], skeleton: Skeleton) -> None:
         entries = [(mesh_model, np.eye(4))] + [(b, translation(p)) for b, p in zip(bones, skeleton.joints)]

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse
 
 from rigcli.errors import InputError, RigcliError
+from rigcli.export.animation import Clip
 from rigcli.export.fbx_binary import FOOTER_MAGIC, HEADER
 from rigcli.export.glb import write_glb
 from rigcli.io.atomic import check_writable
@@ -31,16 +32,19 @@ def check_output(path: str | os.PathLike) -> Path:
     return check_writable(path)
 
 
-def write_rig(path: str | os.PathLike, rig: Rig, *, max_influences: int = 4, demo_animation: bool = False) -> None:
+def write_rig(
+    path: str | os.PathLike, rig: Rig, *, max_influences: int = 4, demo_animation: bool = False,
+    motion: Clip | None = None,
+) -> None:
     """Write `rig` atomically in the format `path` ends in, each vertex keeping its `max_influences`
-    strongest joints; `demo_animation` adds the demo clip to glTF and FBX outputs."""
+    strongest joints; `demo_animation` adds the demo clip to glTF and FBX outputs, `motion` that clip."""
     name = check_output(path).name.lower()
     if name.endswith(GLTF):
-        write_glb(path, rig, max_influences, demo_animation)
+        write_glb(path, rig, max_influences, demo_animation, motion)
     elif name.endswith(".fbx"):
         from rigcli.export.fbx import write_fbx  # on use: glTF and RigNet outputs need no FBX encoder
 
-        write_fbx(path, rig, max_influences, demo_animation)
+        write_fbx(path, rig, max_influences, demo_animation, motion)
     else:
         # RigNet text indexes the input file's vertices, so it is written in the input's frame.
         write_rignet(path, rig.skeleton.rotated(rig.mesh.turn.T), strongest(rig.dense_weights(), max_influences))

@@ -1,5 +1,5 @@
 """Rigged glTF 2.0: the mesh's parts with their materials, one node per joint, one skin, and
-optionally a looping demo clip (`rigcli.export.animation`)."""
+optionally an animation: the looping demo clip or a motion (`rigcli.export.animation`)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import trimesh
 from PIL import Image
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
-from rigcli.export.animation import demo_clip
+from rigcli.export.animation import Clip, chosen_clip
 from rigcli.io.atomic import atomic_output
 from rigcli.io.mesh import IMAGE_FILE
 from rigcli.rig import Rig, Skeleton, top_k_weights
@@ -29,13 +29,16 @@ COMPONENT_TYPES = {
 ACCESSOR_TYPES = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 
 
-def write_glb(path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False) -> None:
+def write_glb(
+    path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_animation: bool = False,
+    motion: Clip | None = None,
+) -> None:
     """Write `rig` atomically as binary glTF, or as glTF JSON with embedded data when `path` ends in .gltf.
 
     Each vertex keeps its `max_influences` strongest joints (four per JOINTS_n/WEIGHTS_n set);
-    `demo_animation` adds the demo clip, which viewers play on a loop.
+    `demo_animation` adds the demo clip, which viewers play on a loop, and `motion` that clip instead.
     """
-    gltf, data = to_gltf(rig, max_influences, demo_animation)
+    gltf, data = to_gltf(rig, max_influences, demo_animation, motion)
     with atomic_output(path) as temporary:
         if Path(path).suffix.lower() == ".gltf":
             gltf.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode()
@@ -46,7 +49,7 @@ def write_glb(path: str | os.PathLike, rig: Rig, max_influences: int = 4, demo_a
 
 
 def to_gltf(
-    rig: Rig, max_influences: int = 4, demo_animation: bool = False
+    rig: Rig, max_influences: int = 4, demo_animation: bool = False, motion: Clip | None = None
 ) -> tuple[pygltflib.GLTF2, bytearray]:
     """The glTF document and the bytes of its one buffer (which it does not yet point to)."""
     skeleton = rig.skeleton
@@ -76,11 +79,12 @@ def to_gltf(
     # The mesh node sits at the top with no transform: glTF skinning ignores a skinned node's transform.
     gltf.scenes.append(pygltflib.Scene(nodes=[skeleton.root, len(skeleton)]))
     gltf.scene = 0
-    if demo_animation:
+    clip = chosen_clip(skeleton, demo_animation, motion)
+    if clip is not None:
         # Joint nodes carry no rest rotation, so the clip's rest-frame rotations are their local ones.
-        times, rotations = demo_clip(skeleton.joints, skeleton.parents)
-        moving = np.flatnonzero(skeleton.parents >= 0)
-        gltf.animations.append(builder.rotations("demo", times, {int(j): rotations[:, j] for j in moving}))
+        channels = [(int(j), "rotation", clip.rotations[:, j]) for j in clip.rotating()]
+        channels += [(int(j), "translation", clip.translations[:, j]) for j in clip.translating(skeleton)]
+        gltf.animations.append(builder.animation(clip.name, clip.times, channels))
     gltf.buffers[0].byteLength = len(builder.data)
     return gltf, builder.data
 
@@ -199,15 +203,18 @@ class Builder:
         self.gltf.accessors.append(accessor)
         return len(self.gltf.accessors) - 1
 
-    def rotations(self, name: str, times: np.ndarray, rotations: dict[int, np.ndarray]) -> pygltflib.Animation:
-        """An animation turning each node of `rotations` through its (K,4) quaternions at `times` (K,)."""
+    def animation(
+        self, name: str, times: np.ndarray, channels: list[tuple[int, str, np.ndarray]]
+    ) -> pygltflib.Animation:
+        """An animation taking each (node, "rotation" or "translation", values (K,4) or (K,3)) of
+        `channels` through its values at `times` (K,)."""
         # Animation inputs must state their bounds; one serves every sampler.
         keyframes = self.accessor(times.astype(np.float32), bounds=True)
         samplers = [
-            pygltflib.AnimationSampler(input=keyframes, output=self.accessor(quaternions.astype(np.float32)))
-            for quaternions in rotations.values()
+            pygltflib.AnimationSampler(input=keyframes, output=self.accessor(values.astype(np.float32)))
+            for _, _, values in channels
         ]
-        targets = [pygltflib.AnimationChannelTarget(node=node, path="rotation") for node in rotations]
+        targets = [pygltflib.AnimationChannelTarget(node=node, path=path) for node, path, _ in channels]
         channels = [pygltflib.AnimationChannel(sampler=i, target=target) for i, target in enumerate(targets)]
         return pygltflib.Animation(name=name, samplers=samplers, channels=channels)
 
