@@ -129,7 +129,8 @@ def test_both_cmu_naming_styles_give_the_same_roles() -> None:
         "LeftUpLeg": "LeftHip", "LeftLeg": "LeftKnee", "LeftFoot": "LeftAnkle", "LeftToeBase": "LeftToe",
         "LeftShoulder": "LeftCollar", "LeftArm": "LeftShoulder", "LeftForeArm": "LeftElbow", "LeftHand": "LeftWrist",
     }
-    assert [max_style.names[roles[r]] for r in ("Spine", "Spine1", "Spine2", "Neck")] == ["lowerback", "Chest", "Chest2", "lowerneck"]
+    trunk = [max_style.names[roles[role]] for role in ("Spine", "Spine1", "Spine2", "Neck")]
+    assert trunk == ["lowerback", "Chest", "Chest2", "lowerneck"]
 
 
 @functools.cache
@@ -217,14 +218,16 @@ def test_rig_refuses_a_clip_that_is_no_humanoids(tmp_path: Path) -> None:
 
 @requires_shared
 def test_rig_refuses_motion_on_a_rig_that_is_no_humanoid(tmp_path: Path) -> None:
-    result = rig_command(RIGGED / "khronos_Fox.obj", "--skeleton", RIGGED / "khronos_Fox_rig.txt", "--skinning",
-                         "prior", "--motion", WALK, "-o", tmp_path / "fox.glb", "--skeleton-only", tmp_path / "fox_rig.txt")
+    result = rig_command(RIGGED / "khronos_Fox.obj", "--skeleton", RIGGED / "khronos_Fox_rig.txt",
+                         "--skinning", "prior", "--motion", WALK,
+                         "-o", tmp_path / "fox.glb", "--skeleton-only", tmp_path / "fox_rig.txt")
     assert_one_error_line_and_no_output(result, tmp_path, "--motion", "humanoid")
 
 
 @requires_shared
 def test_motion_and_the_demo_clip_together_are_a_usage_error(tmp_path: Path) -> None:
-    result = rig_command(RIGGED / "khronos_CesiumMan.obj", "--motion", WALK, "--demo-animation", "-o", tmp_path / "a.glb")
+    result = rig_command(RIGGED / "khronos_CesiumMan.obj", "--motion", WALK, "--demo-animation",
+                         "-o", tmp_path / "a.glb")
     assert result.returncode == 2 and "--demo-animation" in result.stderr and not list(tmp_path.iterdir())
 
 

@@ -37,7 +37,8 @@ log = logging.getLogger("rigcli")
 @click.option("--demo-animation", is_flag=True,
               help="Add a two-second looping clip that bends every joint (.glb, .gltf and .fbx outputs).")
 @click.option("--motion", "motion_path", type=click.Path(path_type=Path), metavar="CLIP.bvh",
-              help="Play this BVH motion capture on the rig (a humanoid), matched by joint names (.glb, .gltf and .fbx outputs).")
+              help="Play this BVH motion capture on the rig (a humanoid), its joints matched by name "
+                   "(.glb, .gltf and .fbx outputs).")
 @click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
 @click.option("--preview", type=click.Path(path_type=Path),
@@ -45,8 +46,8 @@ log = logging.getLogger("rigcli")
 @rigger_options
 @all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, motion_path: Path | None,
-            naming: str, preview: Path | None) -> int:
+            up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
+            preview: Path | None, motion_path: Path | None) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     if not outputs and skeleton_only is None and preview is None:
         raise click.UsageError("give an output with -o OUT (or --skeleton-only OUT_rig.txt, --preview OUT.png)")
@@ -68,8 +69,9 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     motion = read_bvh(motion_path) if motion_path is not None else None
     if motion is not None:
         motion_roles(motion)  # a clip that is no humanoid's fails now, not after the rigging
-    if (demo_animation or motion) and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
-        log.warning("%s: only .glb, .gltf and .fbx outputs carry the clip", "--motion" if motion else "--demo-animation")
+    option = "--motion" if motion is not None else "--demo-animation" if demo_animation else None
+    if option and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
+        log.warning("%s: only .glb, .gltf and .fbx outputs carry the clip", option)
     start = time.perf_counter()
     rigger = Rigger(ordering, seed, skinning, generator, draws, naming, up)
     try:

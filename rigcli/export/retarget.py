@@ -19,7 +19,7 @@ from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
 from rigcli.io.bvh import Motion, forward_kinematics
 from rigcli.rig import Skeleton
-from rigcli.skeleton.names import SIDES, humanoid_roles, spine_roles, subtree
+from rigcli.skeleton.names import SIDES, humanoid_roles, spine_roles
 
 FPS = 30.0
 # The words naming each limb joint, in the naming styles of CMU (Motionbuilder and 3dsMax), Mixamo,
@@ -208,14 +208,18 @@ def rest_corrections(
         clip_bones = rest[[sources[roles[e]] for e in ends]] - rest[sources[roles[joint]]]
         usable = (np.linalg.norm(rig_bones, axis=1) > 1e-9) & (np.linalg.norm(clip_bones, axis=1) > 1e-9)
         if usable.any():
-            unit = lambda v: v / np.linalg.norm(v, axis=1, keepdims=True)  # noqa: E731
-            corrections[joint] = Rotation.align_vectors(unit(clip_bones[usable]), unit(rig_bones[usable]))[0].as_matrix()
+            clip_bones, rig_bones = unit(clip_bones[usable]), unit(rig_bones[usable])
+            corrections[joint] = Rotation.align_vectors(clip_bones, rig_bones)[0].as_matrix()
         else:
             above = int(skeleton.parents[joint])
             while above >= 0 and above not in corrections:
                 above = int(skeleton.parents[above])
             corrections[joint] = corrections[above] if above >= 0 else np.eye(3)
     return corrections
+
+
+def unit(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
 
 
 def nearest_matched(children: list[np.ndarray], first: int, roles: dict[int, str]) -> list[int]:

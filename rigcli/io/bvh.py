@@ -73,7 +73,8 @@ def forward_kinematics(
             world[:, joint], positions[:, joint] = local[:, joint], translations[:, joint]
         else:
             world[:, joint] = world[:, parent] @ local[:, joint]
-            positions[:, joint] = positions[:, parent] + np.einsum("fab,fb->fa", world[:, parent], translations[:, joint])
+            turned = np.einsum("fab,fb->fa", world[:, parent], translations[:, joint])
+            positions[:, joint] = positions[:, parent] + turned
     return world, positions
 
 
