@@ -19,7 +19,7 @@ from test_fbx import RIGCHECK_HOME, Y_UP_TO_BLENDER, blender_pose
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
 from rigcli.export.formats import write_rig
-from rigcli.export.retarget import motion_roles, name_words, retarget, side_and_part
+from rigcli.export.retarget import motion_roles, name_words, resampled, retarget, side_and_part
 from rigcli.io.bvh import forward_kinematics, parse_bvh, read_bvh
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -178,6 +178,35 @@ def test_the_walk_on_each_humanoid_keeps_legs_under_hips_moves_no_vertex_far_and
             assert joints[roles[side + "Foot"], 1] < joints[roles[side + "Leg"], 1] < top, (key, side)
     forward = hips[-1] - hips[0]
     assert forward[2] > 0.5 * height and abs(forward[0]) < 0.5 * forward[2]
+
+
+def bend(positions: np.ndarray, joints: tuple[int, int, int]) -> np.ndarray:
+    """`(K,)` degrees between the bone into the middle joint and the bone out of it, in each key."""
+    into, out = positions[:, joints[1]] - positions[:, joints[0]], positions[:, joints[2]] - positions[:, joints[1]]
+    cosine = (into * out).sum(axis=1) / np.linalg.norm(into, axis=1) / np.linalg.norm(out, axis=1)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+@requires_shared
+@pytest.mark.parametrize("name", HUMANOIDS)
+def test_knees_and_elbows_bend_as_the_captures_whatever_the_rest_poses(name: str) -> None:
+    skeleton = artist_rig(name).skeleton
+    roles = {role: joint for joint, role in humanoid_roles(skeleton.joints, skeleton.parents).items()}
+    motion = read_bvh(WALK)
+    sources = motion_roles(motion)
+    clip = retarget(motion, skeleton)
+    _, captured = forward_kinematics(motion.parents, *resampled(motion, clip.times))
+    transforms = np.array([posed(skeleton, clip, key) for key in range(len(clip.times))])
+    positions = transforms[..., :3, 3] + np.einsum("kjab,jb->kja", transforms[..., :3, :3], skeleton.joints)
+    limbs = [(side + "UpLeg", side + "Leg", side + "Foot") for side in ("Left", "Right")]
+    limbs += [(side + "Arm", side + "ForeArm", side + "Hand") for side in ("Left", "Right")]
+    limbs = [limb for limb in limbs if all(role in roles for role in limb)]
+    assert len(limbs) >= 2
+    for limb in limbs:
+        rig_bend = bend(positions, tuple(roles[role] for role in limb))
+        capture_bend = bend(captured, tuple(sources[role] for role in limb))
+        assert capture_bend.max() > 30  # the walk bends it
+        assert np.abs(rig_bend - capture_bend).max() < 1.0, limb
 
 
 @requires_shared

@@ -121,7 +121,8 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS, name: str = "
     sources = motion_roles(motion)
     targets = {role: joint for joint, role in found.items() if role in sources}
 
-    times = np.arange(0.0, (len(motion.frames) - 1) * motion.frame_time + 1e-9, 1.0 / fps)
+    duration = (len(motion.frames) - 1) * motion.frame_time
+    times = np.minimum(np.arange(int(duration * fps + 1e-6) + 1) / fps, duration)
     world, positions = forward_kinematics(motion.parents, *resampled(motion, times))
     turn, front = frame_change(motion.rest_positions(), sources, skeleton.joints, targets)
     world = turn @ world @ turn.T
