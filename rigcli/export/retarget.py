@@ -38,6 +38,7 @@ CENTRE_PARTS = {"Hips": ("hips", "pelvis"), "Head": ("head",)}
 SIDE_WORDS = {"left": "Left", "l": "Left", "right": "Right", "r": "Right"}
 COLLARS = ("collar", "clavicle")
 NEEDED = ("Hips", "Head", *(side + part for side in SIDES for part in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm")))
+PARALLEL = 0.05  # the flatness of bones within about 4° of one line: they fix no turn about it
 FEET = tuple(side + part for side in SIDES for part in ("Foot", "ToeBase"))
 
 
@@ -124,7 +125,7 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS, name: str = "
     duration = (len(motion.frames) - 1) * motion.frame_time
     times = np.minimum(np.arange(int(duration * fps + 1e-6) + 1) / fps, duration)
     world, positions = forward_kinematics(motion.parents, *resampled(motion, times))
-    turn, front = frame_change(motion.rest_positions(), sources, skeleton.joints, targets)
+    turn, front = frame_change(motion.rest_positions(), sources), np.array([0.0, 0.0, 1.0])
     world = turn @ world @ turn.T
     positions = positions @ turn.T
     rest = motion.rest_positions() @ turn.T
@@ -172,18 +173,14 @@ def body_frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
     return np.stack([left, up, np.cross(left, up)], axis=1)
 
 
-def frame_change(
-    rest: np.ndarray, sources: dict[str, int], joints: np.ndarray, targets: dict[str, int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """The rotation from the clip's axes to the rig's, matching the bodies' up and left, and the
-    rig's front: the clip's up is the axis nearest its hips-to-head direction (BVH files are Y or Z
-    up), the rig's is +Y."""
+def frame_change(rest: np.ndarray, sources: dict[str, int]) -> np.ndarray:
+    """The rotation from the clip's axes to the rig's, where a humanoid stands Y up facing +Z with
+    its left at +X: the clip's up is the axis nearest its hips-to-head direction in the rest pose
+    (BVH files are Y or Z up), its left the way from its right thigh to its left."""
     rise = rest[sources["Head"]] - rest[sources["Hips"]]
     up = np.zeros(3)
     up[np.argmax(np.abs(rise))] = np.sign(rise[np.argmax(np.abs(rise))])
-    clip_frame = body_frame(rest[sources["LeftUpLeg"]] - rest[sources["RightUpLeg"]], up)
-    rig_frame = body_frame(joints[targets["LeftUpLeg"]] - joints[targets["RightUpLeg"]], np.array([0.0, 1.0, 0.0]))
-    return rig_frame @ clip_frame.T, rig_frame[:, 2]
+    return body_frame(rest[sources["LeftUpLeg"]] - rest[sources["RightUpLeg"]], up).T
 
 
 def facing_turn(facing: np.ndarray, front: np.ndarray) -> np.ndarray:
@@ -210,6 +207,8 @@ def rest_corrections(
         usable = (np.linalg.norm(rig_bones, axis=1) > 1e-9) & (np.linalg.norm(clip_bones, axis=1) > 1e-9)
         if usable.any():
             clip_bones, rig_bones = unit(clip_bones[usable]), unit(rig_bones[usable])
+            if min(flatness(clip_bones), flatness(rig_bones)) < PARALLEL:  # no turn about the bones to fit
+                clip_bones, rig_bones = clip_bones[:1], rig_bones[:1]
             corrections[joint] = Rotation.align_vectors(clip_bones, rig_bones)[0].as_matrix()
         else:
             above = int(skeleton.parents[joint])
@@ -221,6 +220,11 @@ def rest_corrections(
 
 def unit(vectors: np.ndarray) -> np.ndarray:
     return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+
+
+def flatness(directions: np.ndarray) -> float:
+    """How far unit `directions` `(N,3)` are from all lying along one line: 0 when they do (or N is 1)."""
+    return float(np.linalg.svd(directions, compute_uv=False)[1]) if len(directions) > 1 else 0.0
 
 
 def nearest_matched(children: list[np.ndarray], first: int, roles: dict[int, str]) -> list[int]:
