@@ -20,7 +20,7 @@ from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
 from rigcli.export.formats import write_rig
 from rigcli.export.retarget import motion_roles, name_words, resampled, retarget, side_and_part
-from rigcli.io.bvh import forward_kinematics, parse_bvh, read_bvh
+from rigcli.io.bvh import Motion, forward_kinematics, parse_bvh, read_bvh
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.rig import Rig, Skeleton, top_k_weights
@@ -207,6 +207,33 @@ def test_knees_and_elbows_bend_as_the_captures_whatever_the_rest_poses(name: str
         capture_bend = bend(captured, tuple(sources[role] for role in limb))
         assert capture_bend.max() > 30  # the walk bends it
         assert np.abs(rig_bend - capture_bend).max() < 1.0, limb
+
+
+def turned(motion: Motion, turn: Rotation) -> Motion:
+    """`motion` as a file in other axes would hold it: everything turned by `turn`, each joint's
+    channels rewritten as positions (the root) and Z, Y, X rotations."""
+    rotations, translations = motion.local_pose()
+    local = turn * Rotation.from_quat(rotations.reshape(-1, 4)) * turn.inv()
+    angles = local.as_euler("ZYX", degrees=True).reshape(*rotations.shape[:2], 3)
+    offsets = turn.apply(motion.offsets)
+    moved = turn.apply(translations[:, 0] - motion.offsets[0])
+    frames = np.concatenate([moved, angles.reshape(len(angles), -1)], axis=1)
+    channels = tuple(("Xposition", "Yposition", "Zposition") * (j == 0) + ("Zrotation", "Yrotation", "Xrotation")
+                     for j in range(len(motion.names)))
+    return Motion(motion.names, motion.parents, offsets, channels, frames, motion.frame_time)
+
+
+@requires_shared
+@pytest.mark.parametrize("turn", [Rotation.from_euler("x", 90, degrees=True),
+                                  Rotation.from_euler("y", 130, degrees=True)],
+                         ids=["z_up", "facing_elsewhere"])
+def test_a_clip_in_other_axes_plays_as_the_original(turn: Rotation) -> None:
+    """A Z-up capture, or one whose actor faces another way, makes the same animation."""
+    skeleton = artist_rig("khronos_CesiumMan").skeleton
+    original = retarget(read_bvh(WALK), skeleton)
+    other = retarget(turned(read_bvh(WALK), turn), skeleton)
+    np.testing.assert_allclose(np.abs((original.rotations * other.rotations).sum(axis=2)), 1.0, atol=1e-6)
+    np.testing.assert_allclose(other.translations, original.translations, atol=1e-6)
 
 
 @requires_shared
