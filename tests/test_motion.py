@@ -19,7 +19,7 @@ from test_fbx import RIGCHECK_HOME, Y_UP_TO_BLENDER, blender_pose
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
 from rigcli.export.formats import write_rig
-from rigcli.export.retarget import motion_roles, name_words, resampled, retarget, side_and_part
+from rigcli.export.retarget import motion_roles, name_role, name_words, resampled, retarget
 from rigcli.io.bvh import Motion, forward_kinematics, parse_bvh, read_bvh
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -97,14 +97,18 @@ def test_a_malformed_bvh_is_one_input_error_naming_the_file(tmp_path: Path, brok
     ("LeftUpLeg", "LeftUpLeg"), ("mixamorig:RightForeArm", "RightForeArm"), ("L_Thigh", "LeftUpLeg"),
     ("thigh.R", "RightUpLeg"), ("upperarm_l", "LeftArm"), ("LeftUpperLeg", "LeftUpLeg"), ("calf_r", "RightLeg"),
     ("Bip01 L Forearm", "LeftForeArm"), ("LeftKnee", "LeftLeg"), ("rhand", "RightHand"), ("LeftToe", "LeftToeBase"),
-    ("LHipJoint", None), ("LeftHandIndex1", None), ("LThumb", None), ("lowerback", None),
+    ("mixamorig:Hips", "Hips"), ("pelvis", "Hips"), ("Bip01 Head", "Head"), ("clavicle_l", "LeftShoulder"),
+    ("LHipJoint", None), ("LeftHandIndex1", None), ("LThumb", None), ("lowerback", None), ("HeadTop_End", None),
+    ("mixamorig:LeftToe_End", None),
 ])
-def test_limb_names_of_every_style_say_their_side_and_part(name: str, role: str | None) -> None:
-    side, part = side_and_part(name_words(name))
-    tables = {"UpLeg": ("upleg", "upperleg", "thigh", "hip"), "Leg": ("leg", "knee", "calf"), "ToeBase": ("toe",),
-              "Arm": ("upperarm",), "ForeArm": ("forearm",), "Hand": ("hand",)}
-    found = next((side + r for r, parts in tables.items() if side and part in parts), None)
-    assert found == role
+def test_joint_names_of_every_style_give_their_role(name: str, role: str | None) -> None:
+    assert name_role(name_words(name)) == role
+
+
+def test_the_shoulder_is_the_upper_arm_where_a_collar_is_named() -> None:
+    assert name_role(name_words("LeftShoulder")) == "LeftShoulder"
+    assert name_role(name_words("LeftShoulder"), {"Left"}) == "LeftArm"
+    assert name_role(name_words("LeftCollar"), {"Left"}) == "LeftShoulder"
 
 
 @requires_shared

@@ -11,6 +11,7 @@ facing the rig's front at the rig's place.
 from __future__ import annotations
 
 import re
+from collections.abc import Container
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -48,12 +49,8 @@ def motion_roles(motion: Motion) -> dict[str, int]:
     words = [name_words(name) for name in motion.names]
     collared = {side for side, part in map(side_and_part, words) if side and part in COLLARS}
     roles: dict[str, int] = {}
-    for joint, name in enumerate(words):  # parents first, so a duplicate (wrist, then hand) loses
-        side, part = side_and_part(name)
-        if part == "shoulder" and side in collared:
-            part = "arm"  # 3dsMax style: the collar is the clavicle, the shoulder the upper arm
-        table = LIMB_PARTS if side else CENTRE_PARTS
-        role = next((side + role for role, parts in table.items() if part in parts), None)
+    for joint, name in enumerate(words):  # parents first: the wrist keeps the hand's role, not a joint below
+        role = name_role(name, collared)
         if role is not None and role not in roles:
             roles[role] = joint
     if "Hips" not in roles:
@@ -63,6 +60,16 @@ def motion_roles(motion: Motion) -> dict[str, int]:
         raise InputError(f"the motion is not a humanoid's: no joint is named as its {', '.join(missing)}")
     roles.update(trunk_roles(motion.parents, roles))
     return roles
+
+
+def name_role(words: list[str], collared: Container[str] = ()) -> str | None:
+    """The role a joint name's words give ("LeftUpLeg" for `thigh.L`), or None; `collared`: the
+    sides whose clavicle is named a collar, where the shoulder is the upper arm (3dsMax style)."""
+    side, part = side_and_part(words)
+    if part == "shoulder" and side in collared:
+        part = "arm"
+    table = LIMB_PARTS if side else CENTRE_PARTS
+    return next((side + role for role, parts in table.items() if part in parts), None)
 
 
 def name_words(name: str) -> list[str]:
