@@ -184,6 +184,21 @@ def test_the_walk_on_each_humanoid_keeps_legs_under_hips_moves_no_vertex_far_and
     assert forward[2] > 0.5 * height and abs(forward[0]) < 0.5 * forward[2]
 
 
+@requires_shared
+@pytest.mark.parametrize("name", HUMANOIDS)
+def test_the_jumps_t_pose_frame_puts_every_humanoid_in_a_t_pose(name: str) -> None:
+    """Frame 0 of the jump is a T-pose (arms 5° down): A-posed rigs raise their arms to it."""
+    skeleton = artist_rig(name).skeleton
+    roles = {role: joint for joint, role in humanoid_roles(skeleton.joints, skeleton.parents).items()}
+    transforms = posed(skeleton, retarget(read_bvh(MOTION / "cmu_01_01_jump.bvh"), skeleton), 0)
+    positions = transforms[:, :3, 3] + np.einsum("jab,jb->ja", transforms[:, :3, :3], skeleton.joints)
+    for side, sign in (("Left", 1), ("Right", -1)):
+        arm = positions[roles[side + "ForeArm"]] - positions[roles[side + "Arm"]]
+        thigh = positions[roles[side + "Leg"]] - positions[roles[side + "UpLeg"]]
+        assert sign * arm[0] > np.cos(np.radians(10)) * np.linalg.norm(arm)
+        assert -thigh[1] > np.cos(np.radians(10)) * np.linalg.norm(thigh)
+
+
 def bend(positions: np.ndarray, joints: tuple[int, int, int]) -> np.ndarray:
     """`(K,)` degrees between the bone into the middle joint and the bone out of it, in each key."""
     into, out = positions[:, joints[1]] - positions[:, joints[0]], positions[:, joints[2]] - positions[:, joints[1]]
