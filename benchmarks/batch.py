@@ -24,7 +24,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from rigcli.pipeline import SKINNINGS
+from rigcli.choices import SKINNINGS
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 

@@ -11,7 +11,8 @@ from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import postprocess
-from rigcli.skeleton.tokens import BINS, BOS, EOS, ORDERINGS, decode, dequantize, encode, quantize, with_markers
+from rigcli.choices import ORDERINGS
+from rigcli.skeleton.tokens import BINS, BOS, EOS, decode, dequantize, encode, quantize, with_markers
 
 HALF_BIN = 0.5 / BINS
 

@@ -24,10 +24,10 @@ from rigcli.batch import (
     FAILED, OK, SKIPPED, STATUSES, TIMEOUT, Pool, Result, WorkerSettings, plan, succeeded, supervise,
     triage, write_report,
 )
+from rigcli.choices import FORMATS
 from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
-from rigcli.export.formats import FORMATS
 from rigcli.io.atomic import check_writable
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
 from rigcli.pipeline import ModelMissing, Rigger

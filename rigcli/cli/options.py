@@ -6,8 +6,7 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.pipeline import DRAWS, GENERATORS, SKINNINGS, UPS
-from rigcli.skeleton.tokens import ORDERINGS
+from rigcli.choices import DRAWS, GENERATORS, ORDERINGS, SKINNINGS, UPS
 
 
 def rigger_options(command: Callable) -> Callable:

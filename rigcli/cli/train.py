@@ -18,7 +18,7 @@ from rigcli.models import read_checkpoint
 from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.model import SkeletonModelConfig
 from rigcli.skeleton.select import SelectorConfig
-from rigcli.skeleton.tokens import ORDERINGS
+from rigcli.choices import ORDERINGS
 from rigcli.skinning.model import SkinningModelConfig
 from rigcli.skinning.train import QUERIES
 from rigcli.training import TrainConfig

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 
+from rigcli.choices import SUFFIXES
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.fbx_binary import FOOTER_MAGIC, HEADER
 from rigcli.export.glb import write_glb
@@ -17,9 +18,6 @@ from rigcli.io.atomic import check_writable
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.rig import Rig, top_k_weights
 
-# Each format by name, as the suffix that picks its writer.
-FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
-SUFFIXES = tuple(FORMATS.values())
 GLTF = (".glb", ".gltf")
 ANIMATED = (*GLTF, ".fbx")  # the formats that carry the demo clip
 

@@ -1,15 +1,21 @@
 """Reading and writing meshes, rigs and training shards."""
 
-from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
-from rigcli.io.npz import Sample, read_articulation_npz, write_articulation_npz
-from rigcli.io.rignet import read_rignet, write_rignet
+import importlib
 
-__all__ = [
-    "SUPPORTED_EXTENSIONS",
-    "Sample",
-    "load_mesh",
-    "read_articulation_npz",
-    "read_rignet",
-    "write_articulation_npz",
-    "write_rignet",
-]
+# Each name's module, imported on first use: the readers load trimesh, which `rig --help` never needs.
+HOMES = {
+    "SUPPORTED_EXTENSIONS": "mesh",
+    "load_mesh": "mesh",
+    "Sample": "npz",
+    "read_articulation_npz": "npz",
+    "write_articulation_npz": "npz",
+    "read_rignet": "rignet",
+    "write_rignet": "rignet",
+}
+__all__ = sorted(HOMES)
+
+
+def __getattr__(name: str):
+    if name not in HOMES:
+        raise AttributeError(f"module 'rigcli.io' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"rigcli.io.{HOMES[name]}"), name)

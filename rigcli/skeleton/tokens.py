@@ -16,13 +16,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rigcli.choices import ORDERINGS
 from rigcli.rig import Skeleton
 
 BINS = 128
 BOS, EOS, PAD = BINS, BINS + 1, BINS + 2
 VOCAB_SIZE = BINS + 3
 TOKENS_PER_BONE = 6
-ORDERINGS = ("spatial", "hier")
 
 
 def quantize(points: np.ndarray) -> np.ndarray:
