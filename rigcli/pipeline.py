@@ -10,12 +10,17 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rigcli.choices import DRAWS
 from rigcli.errors import RigcliError
 from rigcli.models import skeleton_path, skinning_path, up_path
 from rigcli.preprocess.orient import up_turn
+from rigcli.preprocess.prepared import Prepared
+from rigcli.preprocess.sample import POINT_COUNT
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
+from rigcli.skinning import geodesic
 from rigcli.skinning.geodesic import geodesic_prior
+from rigcli.stages import stage
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
@@ -24,14 +29,6 @@ if TYPE_CHECKING:
     from rigcli.skinning.model import SkinningDenoiser
 
 log = logging.getLogger("rigcli")
-
-SKINNINGS = ("diffusion", "prior")
-UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
-GENERATORS = ("transformer", "geometric")
-NAMINGS = ("generic", "mixamo")
-# Skeletons the transformer draws per mesh, the curve skeleton's joints they agree on kept: one
-# draw of the CPU-trained model misses joints or adds some (weights/README.md).
-DRAWS = 8
 
 
 class ModelMissing(RigcliError):
@@ -58,7 +55,8 @@ class Rigger:
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model generates."""
         mesh = self.upright(mesh)
-        return self.bind(mesh, self.skeleton(mesh, skeleton))
+        prepared = Prepared(mesh.vertices, mesh.faces)
+        return self.bind(mesh, self.skeleton(mesh, skeleton, prepared), prepared)
 
     def upright(self, mesh: Mesh) -> Mesh:
         """`mesh` turned so that its up axis, as `up` names it or the up scorer finds it, is +Y;
@@ -67,7 +65,9 @@ class Rigger:
         if axis == "auto":
             from rigcli.preprocess.up_scorer import detect_up
 
-            axis, confidence = detect_up(self.up_scorer, mesh.vertices, mesh.faces, self.seed)
+            scorer = self.up_scorer
+            with stage("up axis"):
+                axis, confidence = detect_up(scorer, mesh.vertices, mesh.faces, self.seed)
             if confidence < self.up_scorer.config.threshold:
                 log.info("up axis: unsure (%s at %.2f), so the file's Y up is kept", axis, confidence)
                 axis = "y"
@@ -75,78 +75,93 @@ class Rigger:
                 log.info("up axis: %s (confidence %.2f)", axis, confidence)
         return mesh if axis == "y" else mesh.rotated(up_turn(axis))
 
-    def skeleton(self, mesh: Mesh, given: Skeleton | None = None) -> Skeleton:
+    def skeleton(self, mesh: Mesh, given: Skeleton | None = None, prepared: Prepared | None = None) -> Skeleton:
         """The skeleton of `mesh` (turned by `upright`), in its frame, its joints named as `naming`
-        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated."""
+        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated
+        (from `prepared`, the mesh's, where `bind` will use it too)."""
         if given is not None:
             given = given.rotated(mesh.turn)
             check_overlap(mesh, given)
             return name_joints(given, self.naming)
-        return name_joints(self.generated_skeleton(mesh), self.naming)
+        return name_joints(self.generated_skeleton(mesh, prepared or Prepared(mesh.vertices, mesh.faces)), self.naming)
 
-    def bind(self, mesh: Mesh, skeleton: Skeleton) -> Rig:
-        """`mesh` bound to `skeleton` by the skinning weights."""
-        return Rig(mesh, skeleton, self.weights(mesh, skeleton))
+    def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
+        """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where
+        `skeleton` used it already)."""
+        return Rig(mesh, skeleton, self.weights(mesh, skeleton, prepared or Prepared(mesh.vertices, mesh.faces)))
 
-    def weights(self, mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
+    def weights(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared) -> np.ndarray:
         """`(V,J)` skinning weights: the geodesic prior, refined by the diffusion model unless
         `skinning` is "prior"."""
-        prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton)
+        solid = prepared.solid(geodesic.RESOLUTION)
+        with stage("skinning prior"):
+            prior = geodesic_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
         if self.skinning == "prior":
             return prior
         from rigcli.skinning.predict import diffusion_weights
 
-        return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
+        model, points = self.skinning_model, prepared.points(POINT_COUNT, self.seed)
+        with stage("skinning model"):
+            return diffusion_weights(mesh, skeleton, prior, model, self.seed, points)
 
-    def generated_skeleton(self, mesh: Mesh) -> Skeleton:
+    def generated_skeleton(self, mesh: Mesh, prepared: Prepared) -> Skeleton:
         """The shipped transformer's skeleton for `mesh`, or with `generator` "geometric" the mesh's
         simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
-        if self.generator == "geometric":
-            from rigcli.skeleton.geometric import geometric_skeleton
+        from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
-            return geometric_skeleton(mesh.vertices, mesh.faces)
+        solid = prepared.solid(RESOLUTION)  # the transformer's inputs hold the curve skeleton too
+        if self.generator == "geometric":
+            with stage("skeleton"):
+                return geometric_skeleton(mesh.vertices, mesh.faces, solid=solid)
         from rigcli.skeleton.generate import generate_skeleton
 
-        model, ordering = self.skeleton_model
-        return generate_skeleton(mesh, model, ordering, self.seed, self.draws, selector=self.joint_selector)
+        (model, ordering), selector = self.skeleton_model, self.joint_selector
+        points = prepared.points(model.config.points, self.seed)
+        with stage("skeleton"):
+            return generate_skeleton(mesh, model, ordering, self.seed, self.draws, selector=selector,
+                                     points=points, solid=solid)
 
     @cached_property
     def skeleton_model(self) -> tuple[SkeletonTransformer, str]:
         """The skeleton transformer and the ordering it was trained on."""
-        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
-        from rigcli.skeleton.generate import load_model
-
         path = self.skeleton_checkpoint or skeleton_path(self.ordering)
         if not path.is_file():
             raise ModelMissing(
                 f"no skeleton model is installed for the {self.ordering} ordering ({path} is missing); "
                 "give one yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
-        return load_model(path)
+        with stage("loading models"):
+            # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
+            from rigcli.skeleton.generate import load_model
+
+            return load_model(path)
 
     @cached_property
     def joint_selector(self) -> JointSelector | None:
         """The joint selector, or None where its file is missing."""
         from rigcli.skeleton.select import installed_selector
 
-        return installed_selector(self.selector_checkpoint)
+        with stage("loading models"):
+            return installed_selector(self.selector_checkpoint)
 
     @cached_property
     def up_scorer(self) -> UpScorer:
-        from rigcli.preprocess.up_scorer import load_up_scorer
-
         if not up_path().is_file():
             raise ModelMissing(f"no up-axis model is installed ({up_path()} is missing); name the axis with --up")
-        return load_up_scorer(up_path())
+        with stage("loading models"):
+            from rigcli.preprocess.up_scorer import load_up_scorer
+
+            return load_up_scorer(up_path())
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:
-        from rigcli.skinning.predict import load_denoiser
-
         path = self.skinning_checkpoint or skinning_path()
         if not path.is_file():
             raise ModelMissing(f"no skinning model is installed ({path} is missing); use --skinning prior")
-        return load_denoiser(path)
+        with stage("loading models"):
+            from rigcli.skinning.predict import load_denoiser
+
+            return load_denoiser(path)
 
 
 def name_joints(skeleton: Skeleton, naming: str) -> Skeleton:

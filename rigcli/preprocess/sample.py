@@ -25,14 +25,16 @@ def sample_surface_points(
 
 
 def prepare_points(
-    vertices: np.ndarray, faces: np.ndarray, count: int = POINT_COUNT, seed: int = 0
+    vertices: np.ndarray, faces: np.ndarray, count: int = POINT_COUNT, seed: int = 0,
+    remesh: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, UnitCube]:
     """The model's input: points and normals `(count, 6)` in the unit cube, and the cube to map back.
 
     The cube is fitted to the remesh, which lies about a voxel outside the input, so every point is
-    inside [-0.5, 0.5]^3; map skeletons with this cube, not one fitted to the input.
+    inside [-0.5, 0.5]^3; map skeletons with this cube, not one fitted to the input. `remesh` is the
+    input's `sdf_remesh`, where it is made already.
     """
-    coarse_vertices, coarse_faces = sdf_remesh(vertices, faces)
+    coarse_vertices, coarse_faces = sdf_remesh(vertices, faces) if remesh is None else remesh
     cube = UnitCube.fit(coarse_vertices)
     points, normals = sample_surface_points(cube.apply(coarse_vertices), coarse_faces, count, seed)
     return np.hstack([points, normals]), cube

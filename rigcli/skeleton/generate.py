@@ -51,6 +51,8 @@ def generate_skeleton(
     draws: int = 1,
     attempts: int = 4,
     selector: JointSelector | None = None,
+    points: tuple[np.ndarray, UnitCube] | None = None,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> Skeleton:
     """The model's skeleton for `mesh`, in the mesh's frame and units.
 
@@ -60,9 +62,10 @@ def generate_skeleton(
     sampling spreads them, and the curve skeleton, which knows where the limbs are, holds what
     they agree on together. With a `selector` (select.py), only the curve joints it keeps, moved
     where it says, are candidates for that agreement. Later attempts sample with the next seeds.
+    `points` and `solid` are the mesh's, where they are made already (see `model_inputs`).
     Raises `RigcliError` when every attempt fails.
     """
-    cloud, curve, cube = model_inputs(mesh, model, seed)
+    cloud, curve, cube = model_inputs(mesh, model, seed, points, solid)
     candidates = curve if selector is None else select_joints(selector, curve, cloud)
     for attempt in range(attempts):
         sequences = draw(model, cloud, curve, draws, seed + attempt, greedy=draws == 1 and attempt == 0)
@@ -72,12 +75,21 @@ def generate_skeleton(
     raise RigcliError(f"the skeleton model produced no usable skeleton in {attempts} attempts")
 
 
-def model_inputs(mesh: Mesh, model: SkeletonTransformer, seed: int = 0) -> tuple[np.ndarray, Skeleton, UnitCube]:
+def model_inputs(
+    mesh: Mesh,
+    model: SkeletonTransformer,
+    seed: int = 0,
+    points: tuple[np.ndarray, UnitCube] | None = None,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
+) -> tuple[np.ndarray, Skeleton, UnitCube]:
     """In the paper's frame: the points with normals `(N,6)` the model reads and the mesh's curve
     skeleton (a guided model's prior, and the judge among samples); and the unit cube that maps a
-    skeleton back to the mesh."""
-    points, cube = prepare_points(mesh.vertices, mesh.faces, count=model.config.points, seed=seed)
-    curve = geometric_skeleton(mesh.vertices, mesh.faces)
+    skeleton back to the mesh. `points` is the mesh's `prepare_points` for the model, and `solid`
+    its `solid_voxels` for the curve skeleton, where they are made already."""
+    if points is None:
+        points = prepare_points(mesh.vertices, mesh.faces, count=model.config.points, seed=seed)
+    points, cube = points
+    curve = geometric_skeleton(mesh.vertices, mesh.faces, solid=solid)
     return to_paper_frame(points), Skeleton(to_paper_frame(cube.apply(curve.joints)), curve.parents, curve.names), cube
 
 

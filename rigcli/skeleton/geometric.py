@@ -28,12 +28,14 @@ DEVIATION = 0.02
 BONE_LENGTH = 0.1
 
 
-def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int = RESOLUTION) -> Skeleton:
+def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int = RESOLUTION,
+                       solid: tuple[np.ndarray, np.ndarray, float] | None = None) -> Skeleton:
     """The curve skeleton of the mesh's solid as a `Skeleton` in the mesh's frame, rooted near its centre.
 
     When thinning leaves less than a bone (a ball, a speck), one bone along the solid's principal axis.
+    `solid` is the mesh's `solid_voxels` at `resolution`, where they are made already.
     """
-    occupancy, origin, pitch = solid_voxels(vertices, faces, resolution)
+    occupancy, origin, pitch = solid_voxels(vertices, faces, resolution) if solid is None else solid
     solid = origin + pitch * np.argwhere(occupancy)
     curve = curve_skeleton(occupancy)
     voxels = np.argwhere(curve)

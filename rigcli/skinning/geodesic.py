@@ -46,6 +46,7 @@ def volumetric_geodesic_distances(
     skeleton: Skeleton,
     resolution: int = RESOLUTION,
     margin: float = np.inf,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """`(V,J)` float32 shortest paths through the solid from each vertex to the bone each joint owns.
 
@@ -54,12 +55,14 @@ def volumetric_geodesic_distances(
     scale; `resolution` voxels span that side. Parts that float free of the body (eyes, accessories)
     are bridged to their nearest neighbour, so every distance is finite, except that distances more
     than `margin` beyond a vertex's nearest bone are left infinite: no falloff needs them, and not
-    following them keeps large solids fast.
+    following them keeps large solids fast. `solid` is the mesh's `solid_voxels` at `resolution`,
+    where they are made already.
     """
     cube = UnitCube.fit(vertices)
+    if solid is None:
+        solid = solid_voxels(vertices, faces, resolution)
+    occupancy, origin, pitch = solid[0], cube.apply(solid[1]), solid[2] * cube.scale
     vertices, joints = cube.apply(vertices), cube.apply(skeleton.joints)
-
-    occupancy, origin, pitch = solid_voxels(vertices, faces, resolution)
     cells = np.argwhere(occupancy)
     centres = origin + pitch * cells
     index = voxel_index(cells, occupancy.shape)
@@ -90,10 +93,12 @@ def geodesic_prior(
     resolution: int = RESOLUTION,
     heat: float = HEAT,
     threshold: float = THRESHOLD,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> np.ndarray:
-    """`(V,J)` float32 skinning weights from volumetric geodesic distances; see `weights_from_distances`."""
+    """`(V,J)` float32 skinning weights from volumetric geodesic distances; see `weights_from_distances`.
+    `solid` is the mesh's `solid_voxels` at `resolution`, where they are made already."""
     # Only the nearest bones bind a vertex: paths further than a tie beyond it are not followed.
-    distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin=TIE)
+    distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin=TIE, solid=solid)
     return weights_from_distances(vertices, faces, distances, heat, threshold)
 
 

@@ -11,6 +11,7 @@ import torch
 import trimesh
 
 from rigcli.models import read_checkpoint
+from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.diffusion import DDPMSchedule
@@ -114,10 +115,12 @@ def sample_weights(
 
 
 def diffusion_weights(
-    mesh: Mesh, skeleton: Skeleton, prior: np.ndarray, model: SkinningDenoiser, seed: int = 0
+    mesh: Mesh, skeleton: Skeleton, prior: np.ndarray, model: SkinningDenoiser, seed: int = 0,
+    points: tuple[np.ndarray, UnitCube] | None = None,
 ) -> np.ndarray:
     """`(V,J)` weights for the mesh's vertices given its skeleton and geodesic prior `(V,J)`; on a
-    one-part mesh, blended with the prior (see `ONE_PART_TRUST`).
+    one-part mesh, blended with the prior (see `ONE_PART_TRUST`). `points` is the mesh's
+    `prepare_points` with `POINT_COUNT` points and `seed`, where it is made already.
 
     A skeleton with more joints than the model has slots keeps the prior.
     """
@@ -125,7 +128,7 @@ def diffusion_weights(
         log.warning("the skeleton has %d joints, more than the skinning model's %d: using the geodesic prior",
                     len(skeleton), model.config.max_joints)
         return prior
-    points, cube = prepare_points(mesh.vertices, mesh.faces, seed=seed)
+    points, cube = prepare_points(mesh.vertices, mesh.faces, seed=seed) if points is None else points
     points = points[np.random.default_rng(seed).choice(len(points), model.config.points, replace=False)]
     vertices = cube.apply(mesh.vertices)
     parts = part_features(mesh.vertices, mesh.faces)
