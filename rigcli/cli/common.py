@@ -15,6 +15,13 @@ EXIT_USER_ERROR = 1
 EXIT_UNAVAILABLE = 2
 
 
+class CommandHandler(logging.Handler):
+    """Log records to stderr as it is when each is written, so that they print above `rig`'s stage display."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        click.echo(self.format(record), err=True)
+
+
 class CommandFormatter(logging.Formatter):
     """`rig: message` for progress, `rig: warning: message` for anything worse."""
 
@@ -30,7 +37,7 @@ class CommandFormatter(logging.Formatter):
 def run(command: click.Command, args: list[str] | None = None) -> None:
     """Run `command` as a program: never a traceback for the user's mistakes."""
     name = command.name or "rigcli"
-    handler = logging.StreamHandler(sys.stderr)
+    handler = CommandHandler()
     handler.setFormatter(CommandFormatter(name))
     logger = logging.getLogger("rigcli")
     logger.addHandler(handler)

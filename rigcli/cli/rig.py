@@ -8,15 +8,12 @@ from pathlib import Path
 
 import click
 
+from rigcli.choices import NAMINGS, SUFFIXES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
+from rigcli.cli.progress import stage_display
 from rigcli.errors import RigcliError
-from rigcli.export.formats import ANIMATED, SUFFIXES, check_output, write_rig
-from rigcli.export.preview import image_format, render_preview
 from rigcli.io.atomic import all_or_none, check_not_input, check_writable
-from rigcli.io.mesh import load_mesh
-from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.pipeline import NAMINGS, ModelMissing, Rigger
 
 log = logging.getLogger("rigcli")
 
@@ -38,12 +35,24 @@ log = logging.getLogger("rigcli")
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @rigger_options
 @all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
             up: str, ordering: str, seed: int, generator: str, draws: int, skinning: str, max_influences: int, demo_animation: bool, naming: str,
-            preview: Path | None) -> int:
+            preview: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
+    # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.
+    from rigcli.export.formats import ANIMATED, check_output, write_rig
+    from rigcli.export.preview import image_format, render_preview
+    from rigcli.io.mesh import load_mesh
+    from rigcli.io.rignet import read_rignet, write_rignet
+    from rigcli.pipeline import ModelMissing, Rigger
+    from rigcli.preprocess.prepared import Prepared
+    from rigcli.stages import stage
+
+    if quiet:
+        log.setLevel(logging.ERROR)
     if not outputs and skeleton_only is None and preview is None:
         raise click.UsageError("give an output with -o OUT (or --skeleton-only OUT_rig.txt, --preview OUT.png)")
     if skeleton_only is not None and not skeleton_only.name.endswith("_rig.txt"):
@@ -63,22 +72,29 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
         log.warning("--demo-animation: only .glb, .gltf and .fbx outputs carry the clip")
     start = time.perf_counter()
     rigger = Rigger(ordering, seed, skinning, generator, draws, naming, up)
-    try:
-        mesh = rigger.upright(load_mesh(input_path))
-        bones = rigger.skeleton(mesh, read_rignet(skeleton)[0] if skeleton is not None else None)
-        if skeleton_only is not None:
-            write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
-            log.info("wrote %s", skeleton_only)
-        if not outputs and preview is None:
-            return 0
-        rig = rigger.bind(mesh, bones)
-    except ModelMissing as error:
-        click.echo(f"rig: {error}", err=True)
-        return EXIT_UNAVAILABLE
-    for path in outputs:
-        write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation)
-    if preview is not None:
-        render_preview(rig, preview)
+    with stage_display(quiet):
+        try:
+            with stage("loading"):
+                mesh = rigger.upright(load_mesh(input_path))
+                given = read_rignet(skeleton)[0] if skeleton is not None else None
+            prepared = Prepared(mesh.vertices, mesh.faces)  # what the skeleton and the weights both use
+            bones = rigger.skeleton(mesh, given, prepared)
+            if skeleton_only is not None:
+                with stage("writing"):
+                    write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
+                log.info("wrote %s", skeleton_only)
+            if not outputs and preview is None:
+                return 0
+            rig = rigger.bind(mesh, bones, prepared)
+        except ModelMissing as error:
+            click.echo(f"rig: {error}", err=True)
+            return EXIT_UNAVAILABLE
+        with stage("writing"):
+            for path in outputs:
+                write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation)
+        if preview is not None:
+            with stage("preview"):
+                render_preview(rig, preview)
     log.info(
         "wrote %s: %d joints, %d vertices in %.1f s",
         ", ".join(map(str, outputs + ((preview,) if preview else ()))),
