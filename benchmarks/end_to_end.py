@@ -39,6 +39,8 @@ MESHED = 100_000
 
 
 def main() -> None:
+    if sys.argv[1:2] == ["--child"]:  # before parsing: the rest are rig's arguments, --generator included
+        return child(Path(sys.argv[2]), sys.argv[3:])
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="5k,20k,100k", help="faces of the procedural meshes: 5k,20k,100k,1m")
     parser.add_argument("--models", default="magicarticulate_boy",
@@ -47,16 +49,15 @@ def main() -> None:
     parser.add_argument("--skinning", default="diffusion", help="skinnings, comma-separated")
     parser.add_argument("--repeat", type=int, default=1, help="runs per setting; the median's is shown")
     parser.add_argument("--json", type=Path, help="also write every run's figures here")
-    parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
-    args, rest = parser.parse_known_args()
-    if args.child is not None:
-        return child(args.child, rest)
+    args = parser.parse_args()
 
     from rich.console import Console
 
     inputs = [procedural(count(size)) for size in args.sizes.split(",") if size] + shared_models(args.models)
     settings = list(itertools.product(args.generator.split(","), args.skinning.split(",")))
     console = Console()
+    if not console.is_terminal:
+        console = Console(width=200)  # a column per stage: wider than a terminal's 80
     runs = []
     for path, (generator, skinning) in itertools.product(inputs, settings):
         repeats = [rig_once(path, generator, skinning) for _ in range(args.repeat)]
@@ -79,12 +80,14 @@ def rig_once(path: Path, generator: str, skinning: str) -> dict:
         command = [sys.executable, __file__, "--child", str(timings), str(path), "-o", f"{folder}/out.glb",
                    "--generator", generator, "--skinning", skinning]
         start = time.perf_counter()
-        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        _, status, usage = os.wait4(process.pid, 0)
+        with open(Path(folder) / "stderr", "w") as stderr:
+            process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+            _, status, usage = os.wait4(process.pid, 0)  # the child's own resource use, its peak memory among it
         seconds = time.perf_counter() - start
-        error = process.stderr.read().strip().splitlines()
+        error = (Path(folder) / "stderr").read_text().strip().splitlines()
         stages = json.loads(timings.read_text()) if timings.is_file() else {}
-    return {"seconds": seconds, "peak": usage.ru_maxrss / 1024, "code": os.waitstatus_to_exitcode(status),
+    return {"seconds": seconds, "cpu": usage.ru_utime + usage.ru_stime, "peak": usage.ru_maxrss / 1024,
+            "code": os.waitstatus_to_exitcode(status),
             "error": error[-1] if error else "", "stages": stages}
 
 
@@ -130,7 +133,8 @@ def child(timings: Path, args: list[str]) -> None:
 
 def table(runs: list[dict], baseline: tuple[str, str], field: str):
     """Each run a row, each stage's `field` (seconds or peak MiB) a column, with the total and,
-    for seconds, its ratio to the `baseline` setting's run on the same input."""
+    for seconds, its ratio to the `baseline` setting's run on the same input and the CPU seconds
+    of the process (which a busy machine changes less than the wall-clock time)."""
     from rich.table import Table
 
     names = sorted({name for run in runs for name in run["stages"]},
@@ -138,7 +142,7 @@ def table(runs: list[dict], baseline: tuple[str, str], field: str):
     seconds = field == "seconds"
     result = Table(title="seconds per stage" if seconds else "peak resident MiB per stage")
     for column in ("input", "faces", "generator", "skinning", *names, "start-up" if seconds else None,
-                   "total" if seconds else "peak", "× first" if seconds else None):
+                   "total" if seconds else "peak", "× first" if seconds else None, "cpu" if seconds else None):
         if column is not None:
             result.add_column(column, justify="left" if column in ("input", "generator", "skinning") else "right")
     base = {run["input"]: run["seconds"] for run in runs if (run["generator"], run["skinning"]) == baseline}
@@ -148,7 +152,8 @@ def table(runs: list[dict], baseline: tuple[str, str], field: str):
         if seconds:
             staged = sum(stage["seconds"] for stage in run["stages"].values())
             cells += [f"{run['seconds'] - staged:.1f}" if run["stages"] else "", f"{run['seconds']:.1f}",
-                      f"{run['seconds'] / base[run['input']]:.2f}" if run["input"] in base else ""]
+                      f"{run['seconds'] / base[run['input']]:.2f}" if run["input"] in base else "",
+                      f"{run['cpu']:.1f}"]
         else:
             cells.append(f"{run['peak']:.0f}")
         failed = "" if run["code"] == 0 else " (failed)"

@@ -109,7 +109,7 @@ class Rigger:
         simplified curve skeleton (no model; see rigcli.skeleton.geometric)."""
         from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
-        solid = prepared.solid(RESOLUTION)  # the transformer's inputs hold the curve skeleton too
+        solid = prepared.mesh_solid(RESOLUTION)  # the transformer's inputs hold the curve skeleton too
         if self.generator == "geometric":
             with stage("skeleton"):
                 return geometric_skeleton(mesh.vertices, mesh.faces, solid=solid)

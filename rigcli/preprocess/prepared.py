@@ -23,12 +23,23 @@ class Prepared:
         self.solids: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
         self.samples: dict[tuple[int, int], tuple[np.ndarray, UnitCube]] = {}
 
+    @cached_property
+    def cube(self) -> UnitCube:
+        """The mesh's own unit cube (the point samples come in the remesh's)."""
+        return UnitCube.fit(self.vertices)
+
     def solid(self, resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """`solid_voxels` of the mesh at `resolution`: (occupancy, origin, pitch) in the mesh's frame."""
+        """`solid_voxels` at `resolution` of the mesh moved into its unit `cube`, as the skinning
+        prior voxelizes it: (occupancy, origin, pitch) in that cube."""
         if resolution not in self.solids:
             with stage("voxels"):
-                self.solids[resolution] = solid_voxels(self.vertices, self.faces, resolution)
+                self.solids[resolution] = solid_voxels(self.cube.apply(self.vertices), self.faces, resolution)
         return self.solids[resolution]
+
+    def mesh_solid(self, resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """The same voxels, their origin and pitch in the mesh's own frame, as the curve skeleton reads them."""
+        occupancy, origin, pitch = self.solid(resolution)
+        return occupancy, self.cube.invert(origin), pitch / self.cube.scale
 
     @cached_property
     def remesh(self) -> tuple[np.ndarray, np.ndarray]:

@@ -55,14 +55,13 @@ def volumetric_geodesic_distances(
     scale; `resolution` voxels span that side. Parts that float free of the body (eyes, accessories)
     are bridged to their nearest neighbour, so every distance is finite, except that distances more
     than `margin` beyond a vertex's nearest bone are left infinite: no falloff needs them, and not
-    following them keeps large solids fast. `solid` is the mesh's `solid_voxels` at `resolution`,
-    where they are made already.
+    following them keeps large solids fast. `solid` is the `solid_voxels` at `resolution` of the
+    mesh moved into its unit cube (`UnitCube.fit(vertices)`), where they are made already.
     """
     cube = UnitCube.fit(vertices)
-    if solid is None:
-        solid = solid_voxels(vertices, faces, resolution)
-    occupancy, origin, pitch = solid[0], cube.apply(solid[1]), solid[2] * cube.scale
     vertices, joints = cube.apply(vertices), cube.apply(skeleton.joints)
+
+    occupancy, origin, pitch = solid_voxels(vertices, faces, resolution) if solid is None else solid
     cells = np.argwhere(occupancy)
     centres = origin + pitch * cells
     index = voxel_index(cells, occupancy.shape)
@@ -96,7 +95,7 @@ def geodesic_prior(
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> np.ndarray:
     """`(V,J)` float32 skinning weights from volumetric geodesic distances; see `weights_from_distances`.
-    `solid` is the mesh's `solid_voxels` at `resolution`, where they are made already."""
+    `solid` is as `volumetric_geodesic_distances` takes it."""
     # Only the nearest bones bind a vertex: paths further than a tie beyond it are not followed.
     distances = volumetric_geodesic_distances(vertices, faces, skeleton, resolution, margin=TIE, solid=solid)
     return weights_from_distances(vertices, faces, distances, heat, threshold)
