@@ -6,6 +6,12 @@ import contextlib
 import sys
 from collections.abc import Iterator
 
+from rich.console import Console
+from rich.progress import Progress, ProgressColumn, SpinnerColumn, Task, TaskID, TextColumn
+from rich.text import Text
+
+from rigcli.stages import watching
+
 
 @contextlib.contextmanager
 def stage_display(quiet: bool = False) -> Iterator[None]:
@@ -14,30 +20,28 @@ def stage_display(quiet: bool = False) -> Iterator[None]:
     if quiet or not sys.stderr.isatty():
         yield
         return
-    # Imported here: off a terminal the display costs no import time.
-    from rich.console import Console
-    from rich.progress import Progress, ProgressColumn, SpinnerColumn, TextColumn
-    from rich.text import Text
-
-    from rigcli.stages import watching
-
-    class SecondsColumn(ProgressColumn):
-        """The seconds a stage has run, or, once done, those it took itself (nested stages left out)."""
-
-        def render(self, task) -> Text:
-            seconds = task.fields["seconds"] if task.finished else task.elapsed
-            return Text(f"{seconds or 0.0:5.1f} s", style="progress.elapsed")
-
-    class StageDisplay:
-        def __init__(self, progress: Progress) -> None:
-            self.progress, self.tasks = progress, []
-
-        def started(self, name: str) -> None:
-            self.tasks.append(self.progress.add_task(name, total=1, seconds=None))
-
-        def finished(self, name: str, seconds: float) -> None:
-            self.progress.update(self.tasks.pop(), completed=1, seconds=seconds)
-
     columns = SpinnerColumn(finished_text="[green]✓"), TextColumn("{task.description:<16}"), SecondsColumn()
     with Progress(*columns, console=Console(stderr=True)) as progress, watching(StageDisplay(progress)):
         yield
+
+
+class StageDisplay:
+    """A row of `progress` for each stage, from its start to its end."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+        self.running: list[TaskID] = []
+
+    def started(self, name: str) -> None:
+        self.running.append(self.progress.add_task(name, total=1, seconds=None))
+
+    def finished(self, name: str, seconds: float) -> None:
+        self.progress.update(self.running.pop(), completed=1, seconds=seconds)
+
+
+class SecondsColumn(ProgressColumn):
+    """The seconds a stage has run, or once it is done those it took itself (stages inside it left out)."""
+
+    def render(self, task: Task) -> Text:
+        seconds = task.fields["seconds"] if task.finished else task.elapsed
+        return Text(f"{seconds or 0.0:5.1f} s", style="progress.elapsed")

@@ -11,7 +11,6 @@ import click
 from rigcli.choices import NAMINGS, SUFFIXES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
-from rigcli.cli.progress import stage_display
 from rigcli.errors import RigcliError
 from rigcli.io.atomic import all_or_none, check_not_input, check_writable
 
@@ -43,6 +42,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
             preview: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.
+    from rigcli.cli.progress import stage_display
     from rigcli.export.formats import ANIMATED, check_output, write_rig
     from rigcli.export.preview import image_format, render_preview
     from rigcli.io.mesh import load_mesh
