@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.preprocess.remesh import sdf_remesh, solid_voxels
+from rigcli.preprocess.remesh import sdf_remesh, solid_voxels, voxel_frame
 from rigcli.preprocess.sample import prepare_points
 from rigcli.stages import stage
 
@@ -37,9 +37,10 @@ class Prepared:
         return self.solids[resolution]
 
     def mesh_solid(self, resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
-        """The same voxels, their origin and pitch in the mesh's own frame, as the curve skeleton reads them."""
-        occupancy, origin, pitch = self.solid(resolution)
-        return occupancy, self.cube.invert(origin), pitch / self.cube.scale
+        """The same voxels in the mesh's own frame, as the curve skeleton reads them: their origin and
+        pitch as `solid_voxels` of the mesh gives them, to the last bit, which the curve skeleton's
+        ties follow (mapping `solid`'s back from the cube is off by one)."""
+        return self.solid(resolution)[0], *voxel_frame(self.vertices, resolution)
 
     @cached_property
     def remesh(self) -> tuple[np.ndarray, np.ndarray]:

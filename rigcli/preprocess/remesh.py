@@ -74,16 +74,8 @@ def truncated_distance(
     vertices, faces = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
     if len(faces) == 0 or faces.ndim != 2 or faces.shape[1] != 3:
         raise InputError("the mesh has no triangles to remesh")
-    if resolution < 8:
-        raise ValueError(f"resolution must be at least 8 voxels, got {resolution}")
-    # Work in the unit cube, where float32 (all the ray-casting scene takes) is ample.
-    cube = UnitCube.fit(vertices)
-    unit = cube.apply(vertices)
+    cube, unit, low, shape = voxel_grid(vertices, resolution)
     pitch = 1.0 / resolution
-    margin = np.ceil(BAND) + 1
-    # Half a voxel off the bounding box, so flat faces there never lie exactly at the offset `LEVEL`.
-    low = unit.min(axis=0) - (margin + 0.5) * pitch
-    shape = BLOCK * np.ceil((np.ptp(unit, axis=0) / pitch + 2 * margin + 1) / BLOCK).astype(np.int64)
 
     import open3d as o3d  # here, not at the top: importing open3d takes over a second
 
@@ -108,3 +100,26 @@ def truncated_distance(
     distance = np.full(shape, band, np.float32)
     distance[tuple(corners.T)] = np.minimum(distance_to(corners), band)
     return distance / np.float32(cube.scale), cube.invert(low), pitch / cube.scale
+
+
+def voxel_grid(vertices: np.ndarray, resolution: int) -> tuple[UnitCube, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid `truncated_distance` lays over the vertices: the unit cube it is built in, the vertices
+    there, its first voxel's centre there `(3,)` and its shape `(3,)`, a margin wider than the band
+    around the vertices, rounded up to whole blocks."""
+    if resolution < 8:
+        raise ValueError(f"resolution must be at least 8 voxels, got {resolution}")
+    # Work in the unit cube, where float32 (all the ray-casting scene takes) is ample.
+    cube = UnitCube.fit(vertices)
+    unit = cube.apply(vertices)
+    pitch = 1.0 / resolution
+    margin = np.ceil(BAND) + 1
+    # Half a voxel off the bounding box, so flat faces there never lie exactly at the offset `LEVEL`.
+    low = unit.min(axis=0) - (margin + 0.5) * pitch
+    shape = BLOCK * np.ceil((np.ptp(unit, axis=0) / pitch + 2 * margin + 1) / BLOCK).astype(np.int64)
+    return cube, unit, low, shape
+
+
+def voxel_frame(vertices: np.ndarray, resolution: int) -> tuple[np.ndarray, float]:
+    """The origin `(3,)` and pitch of the grid over the vertices in their own frame, as `solid_voxels` gives them."""
+    cube, _, low, _ = voxel_grid(np.asarray(vertices, np.float64), resolution)
+    return cube.invert(low), 1.0 / resolution / cube.scale
