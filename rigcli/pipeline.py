@@ -12,12 +12,15 @@ import numpy as np
 
 from rigcli.errors import RigcliError
 from rigcli.models import selector_path, skinning_path, up_path
-from rigcli.preprocess import proxy
 from rigcli.preprocess.orient import up_turn
+from rigcli.preprocess.prepared import Prepared
+from rigcli.preprocess.sample import POINT_COUNT
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
 from rigcli.skeleton.tokens import ordered
+from rigcli.skinning import heat
 from rigcli.skinning.heat import skinning_prior
+from rigcli.stages import stage
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
@@ -25,11 +28,6 @@ if TYPE_CHECKING:
     from rigcli.skinning.model import SkinningDenoiser
 
 log = logging.getLogger("rigcli")
-
-SKINNINGS = ("diffusion", "prior")
-UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
-GENERATORS = ("learned", "geometric")
-NAMINGS = ("generic", "mixamo")
 
 
 class ModelMissing(RigcliError):
@@ -53,15 +51,10 @@ class Rigger:
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model
-        generates. A mesh of more than `PROXY_FACES` faces is rigged on its decimated proxy, whose
-        weights are then carried to every vertex."""
+        generates. What the stages share is made once (`Prepared`: on a decimated proxy for a large mesh)."""
         mesh = self.upright(mesh)
-        if len(mesh.faces) <= proxy.PROXY_FACES:
-            return self.bind(mesh, self.skeleton(mesh, skeleton))
-        stand_in = Mesh(*proxy.decimate(mesh.vertices, mesh.faces, proxy.PROXY_FACES), name=mesh.name, turn=mesh.turn)
-        rig = self.bind(stand_in, self.skeleton(stand_in, skeleton))
-        weights = proxy.carry_weights(stand_in.vertices, stand_in.faces, rig.dense_weights(), mesh.vertices, mesh.faces)
-        return Rig(mesh, rig.skeleton, weights)
+        prepared = Prepared(mesh)
+        return self.bind(mesh, self.skeleton(mesh, skeleton, prepared), prepared)
 
     def upright(self, mesh: Mesh) -> Mesh:
         """`mesh` turned so that its up axis, as `up` names it or the up scorer finds it, is +Y;
@@ -78,69 +71,85 @@ class Rigger:
                 log.info("up axis: %s (confidence %.2f)", axis, confidence)
         return mesh if axis == "y" else mesh.rotated(up_turn(axis))
 
-    def skeleton(self, mesh: Mesh, given: Skeleton | None = None) -> Skeleton:
+    def skeleton(self, mesh: Mesh, given: Skeleton | None = None, prepared: Prepared | None = None) -> Skeleton:
         """The skeleton of `mesh` (turned by `upright`), in its frame, its joints named as `naming`
-        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated."""
+        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated
+        (from `prepared`, the mesh's, where it is made already)."""
         if given is not None:
             given = given.rotated(mesh.turn)
             check_overlap(mesh, given)
             return name_joints(given, self.naming)
-        return name_joints(self.generated_skeleton(mesh), self.naming)
+        return name_joints(self.generated_skeleton(prepared or Prepared(mesh)), self.naming)
 
-    def bind(self, mesh: Mesh, skeleton: Skeleton) -> Rig:
-        """`mesh` bound to `skeleton` by the skinning weights."""
-        return Rig(mesh, skeleton, self.weights(mesh, skeleton))
+    def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
+        """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where the
+        skeleton used it already)."""
+        prepared = prepared or Prepared(mesh)
+        return Rig(mesh, skeleton, prepared.carry_back(self.weights(prepared, skeleton)))
 
-    def weights(self, mesh: Mesh, skeleton: Skeleton) -> np.ndarray:
-        """`(V,J)` skinning weights: the bone heat prior, refined by the diffusion model unless
-        `skinning` is "prior"."""
-        prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
+    def weights(self, prepared: Prepared, skeleton: Skeleton) -> np.ndarray:
+        """`(V,J)` skinning weights of the prepared mesh: the bone heat prior, refined by the
+        diffusion model unless `skinning` is "prior"."""
+        mesh = prepared.mesh
+        solid = prepared.solid(heat.RESOLUTION)
+        with stage("skinning prior"):
+            prior = skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
         if self.skinning == "prior":
             return prior
         from rigcli.skinning.predict import diffusion_weights
 
-        return diffusion_weights(mesh, skeleton, prior, self.skinning_model, self.seed)
+        model, points = self.skinning_model, prepared.points(POINT_COUNT, self.seed)
+        with stage("skinning model"):
+            return diffusion_weights(mesh, skeleton, prior, model, self.seed, points)
 
-    def generated_skeleton(self, mesh: Mesh) -> Skeleton:
-        """The learned skeleton of `mesh`, or with `generator` "geometric" its simplified curve
-        skeleton (no model; see rigcli.skeleton.geometric), its joints numbered in `ordering`."""
-        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
+    def generated_skeleton(self, prepared: Prepared) -> Skeleton:
+        """The learned skeleton of the prepared mesh, or with `generator` "geometric" its simplified
+        curve skeleton (no model; see rigcli.skeleton.geometric), its joints numbered in `ordering`."""
+        from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
+
+        mesh, solid = prepared.mesh, prepared.solid(RESOLUTION)
         if self.generator == "geometric":
-            from rigcli.skeleton.geometric import geometric_skeleton
-
-            return ordered(geometric_skeleton(mesh.vertices, mesh.faces), self.ordering)
+            with stage("skeleton"):
+                return ordered(geometric_skeleton(mesh.vertices, mesh.faces, solid=solid), self.ordering)
+        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
         from rigcli.skeleton.generate import learned_skeleton
 
-        return ordered(learned_skeleton(mesh, self.joint_selector, self.seed), self.ordering)
+        selector = self.joint_selector
+        points = prepared.points(selector.config.points, self.seed)
+        with stage("skeleton"):
+            return ordered(learned_skeleton(mesh, selector, self.seed, points, solid), self.ordering)
 
     @cached_property
     def joint_selector(self) -> JointSelector:
-        from rigcli.skeleton.select import load_selector
-
         path = self.selector_checkpoint or selector_path()
         if not path.is_file():
             raise ModelMissing(
                 f"no skeleton model is installed ({path} is missing); use --generator geometric, "
                 "or give a skeleton yourself (rig --skeleton RIG.txt, rig-batch --skeletons DIR)"
             )
-        return load_selector(path)
+        with stage("loading models"):
+            from rigcli.skeleton.select import load_selector
+
+            return load_selector(path)
 
     @cached_property
     def up_scorer(self) -> UpScorer:
-        from rigcli.preprocess.up_scorer import load_up_scorer
-
         if not up_path().is_file():
             raise ModelMissing(f"no up-axis model is installed ({up_path()} is missing); name the axis with --up")
-        return load_up_scorer(up_path())
+        with stage("loading models"):
+            from rigcli.preprocess.up_scorer import load_up_scorer
+
+            return load_up_scorer(up_path())
 
     @cached_property
     def skinning_model(self) -> SkinningDenoiser:
-        from rigcli.skinning.predict import load_denoiser
-
         path = self.skinning_checkpoint or skinning_path()
         if not path.is_file():
             raise ModelMissing(f"no skinning model is installed ({path} is missing); use --skinning prior")
-        return load_denoiser(path)
+        with stage("loading models"):
+            from rigcli.skinning.predict import load_denoiser
+
+            return load_denoiser(path)
 
 
 def name_joints(skeleton: Skeleton, naming: str) -> Skeleton:

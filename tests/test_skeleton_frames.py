@@ -55,7 +55,7 @@ def test_the_learned_skeleton_follows_the_mesh_into_any_units_and_place() -> Non
     mesh = load_mesh(RIGGED / "khronos_Fox.obj")
     moved = Mesh.from_arrays(mesh.vertices * 40.0 + [3.0, -2.0, 7.0], mesh.faces)
     rigger = Rigger()
-    skeleton, skeleton_moved = rigger.generated_skeleton(mesh), rigger.generated_skeleton(moved)
+    skeleton, skeleton_moved = rigger.skeleton(mesh), rigger.skeleton(moved)
     low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     assert ((skeleton.joints > low) & (skeleton.joints < high)).all()
     cube = UnitCube.fit(mesh.vertices)

@@ -13,17 +13,32 @@ from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.select import JointSelector, select_joints
 
 
-def learned_skeleton(mesh: Mesh, selector: JointSelector, seed: int = 0) -> Skeleton:
+def learned_skeleton(
+    mesh: Mesh,
+    selector: JointSelector,
+    seed: int = 0,
+    points: tuple[np.ndarray, UnitCube] | None = None,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
+) -> Skeleton:
     """The curve skeleton of `mesh` kept to the joints the selector says an artist would place, each
-    moved where it says."""
-    cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed)
+    moved where it says. `points` and `solid` are the mesh's, where they are made already (see
+    `selector_inputs`)."""
+    cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
     selected = select_joints(selector, curve, cloud, seed)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
 
 
-def selector_inputs(mesh: Mesh, points: int, seed: int = 0) -> tuple[np.ndarray, Skeleton, UnitCube]:
-    """In the paper's frame, where the selector was trained: `points` surface points with normals
-    `(N,6)` and the mesh's curve skeleton; and the unit cube that maps a skeleton back to the mesh."""
-    cloud, cube = prepare_points(mesh.vertices, mesh.faces, count=points, seed=seed)
-    curve = geometric_skeleton(mesh.vertices, mesh.faces)
+def selector_inputs(
+    mesh: Mesh,
+    count: int,
+    seed: int = 0,
+    points: tuple[np.ndarray, UnitCube] | None = None,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
+) -> tuple[np.ndarray, Skeleton, UnitCube]:
+    """In the paper's frame, where the selector was trained: `count` surface points with normals
+    `(N,6)` and the mesh's curve skeleton; and the unit cube that maps a skeleton back to the mesh.
+    `points` is the mesh's `prepare_points` of `count` points, and `solid` its `solid_voxels` for
+    the curve skeleton, where they are made already."""
+    cloud, cube = prepare_points(mesh.vertices, mesh.faces, count=count, seed=seed) if points is None else points
+    curve = geometric_skeleton(mesh.vertices, mesh.faces, solid=solid)
     return to_paper_frame(cloud), Skeleton(to_paper_frame(cube.apply(curve.joints)), curve.parents, curve.names), cube

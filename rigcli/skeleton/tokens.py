@@ -16,6 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rigcli.choices import ORDERINGS
 from rigcli.rig import Skeleton, breadth_first, default_names
 from rigcli.skeleton.frames import to_paper_frame
 
@@ -23,7 +24,6 @@ BINS = 128
 BOS, EOS, PAD = BINS, BINS + 1, BINS + 2
 VOCAB_SIZE = BINS + 3
 TOKENS_PER_BONE = 6
-ORDERINGS = ("spatial", "hier")
 
 
 def quantize(points: np.ndarray) -> np.ndarray:

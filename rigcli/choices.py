@@ -1,0 +1,11 @@
+"""The names the command line offers for each setting, apart from the modules that act on them:
+those load numpy, trimesh and torch, and `rig --help` should not wait for them."""
+
+SKINNINGS = ("diffusion", "prior")
+UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
+GENERATORS = ("learned", "geometric")
+NAMINGS = ("generic", "mixamo")
+ORDERINGS = ("spatial", "hier")
+# Each output format by name, as the suffix that picks its writer.
+FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
+SUFFIXES = tuple(FORMATS.values())
