@@ -40,6 +40,7 @@ SIDE_WORDS = {"left": "Left", "l": "Left", "right": "Right", "r": "Right"}
 COLLARS = ("collar", "clavicle")
 NEEDED = ("Hips", "Head", *(side + part for side in SIDES for part in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm")))
 PARALLEL = 0.05  # the flatness of bones within about 4° of one line: they fix no turn about it
+FRONT = np.array([0.0, 0.0, 1.0])  # the way a humanoid rig faces, as names.py reads it
 FEET = tuple(side + part for side in SIDES for part in ("Foot", "ToeBase"))
 
 
@@ -123,27 +124,27 @@ def ancestors(parents: np.ndarray, joint: int) -> set[int]:
 def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS, name: str = "motion") -> Clip:
     """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`; `RigcliError` when the
     skeleton is not a humanoid's, `InputError` when the motion is not."""
-    found = humanoid_roles(skeleton.joints, skeleton.parents)
-    if found is None:
+    rig_roles = humanoid_roles(skeleton.joints, skeleton.parents)
+    if rig_roles is None:
         raise RigcliError("--motion needs a humanoid, and the skeleton is not one (Y up, facing +Z)")
     sources = motion_roles(motion)
-    targets = {role: joint for joint, role in found.items() if role in sources}
+    targets = {role: joint for joint, role in rig_roles.items() if role in sources}
 
     duration = (len(motion.frames) - 1) * motion.frame_time
     times = np.minimum(np.arange(int(duration * fps + 1e-6) + 1) / fps, duration)
     world, positions = forward_kinematics(motion.parents, *resampled(motion, times))
-    turn, front = frame_change(motion.rest_positions(), sources), np.array([0.0, 0.0, 1.0])
+    turn = frame_change(motion.rest_positions(), sources)
     world = turn @ world @ turn.T
     positions = positions @ turn.T
     rest = motion.rest_positions() @ turn.T
-    heading = facing_turn(world[0, sources["Hips"]] @ front, front)
+    heading = facing_turn(world[0, sources["Hips"]] @ FRONT, FRONT)
 
     # Each joint's world rotation from its rest, in the rig's frame: matched joints as the clip's,
     # after the rest-pose correction; the others as their parents'.
     corrections = rest_corrections(skeleton, targets, rest, sources)
     poses = np.tile(np.eye(3), (len(times), len(skeleton), 1, 1))
     for joint in skeleton.topological_order():
-        role = found.get(int(joint))
+        role = rig_roles.get(int(joint))
         if role in targets:
             poses[:, joint] = heading @ world[:, sources[role]] @ corrections[joint]
         elif skeleton.parents[joint] >= 0:
