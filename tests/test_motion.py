@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -345,7 +346,7 @@ def walking_artist_rig(folder: Path) -> tuple[Rig, Clip, np.ndarray]:
     """CesiumMan with its artist's rig and the walk, written to `folder` as man.glb and man.fbx; and
     the vertices the rig's LBS gives at 2 s and 6 s (the written four strongest weights)."""
     rig = artist_rig("khronos_CesiumMan")
-    clip = retarget(read_bvh(WALK), rig.skeleton, name="walk")
+    clip = retarget(read_bvh(WALK), rig.skeleton)
     for name in ("man.glb", "man.fbx"):
         write_rig(folder / name, rig, motion=clip)
     index, top = top_k_weights(rig.dense_weights(), 4)
@@ -364,7 +365,7 @@ def test_three_plays_the_walk_as_the_rig_poses_it(tmp_path: Path) -> None:
                              str(tmp_path / "man.glb"), "2,6"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     played = json.loads(result.stdout)
-    assert played["clip"] == "walk" and played["duration"] == pytest.approx(clip.times[-1])
+    assert played["clip"] == "cmu_131_01_walk" and played["duration"] == pytest.approx(clip.times[-1])
     diagonal = np.linalg.norm(np.ptp(rig.mesh.vertices, axis=0))
     for frame, vertices in zip(played["frames"], expected):
         assert np.linalg.norm(vertices - rig.mesh.vertices, axis=1).max() > 0.1 * diagonal  # it moved
@@ -381,3 +382,26 @@ def test_blender_plays_the_walk_as_the_rig_poses_it(tmp_path: Path, name: str, f
     for seconds, vertices in zip((2, 6), expected):
         played = blender_pose(tmp_path / name, {"frame": seconds * fps}, tmp_path / f"{seconds}.npy")
         assert np.linalg.norm(played - vertices @ Y_UP_TO_BLENDER[:3, :3].T, axis=1).max() < 1e-5 * diagonal
+
+
+@requires_shared
+@pytest.mark.slow
+def test_rig_batch_plays_the_clip_on_its_humanoids_and_fails_the_others(tmp_path: Path) -> None:
+    inputs, skeletons, out = tmp_path / "in", tmp_path / "skeletons", tmp_path / "out"
+    for folder in (inputs, skeletons):
+        folder.mkdir()
+    for name in ("khronos_CesiumMan", "khronos_Fox"):
+        shutil.copy(RIGGED / f"{name}.obj", inputs)
+        shutil.copy(RIGGED / f"{name}_rig.txt", skeletons)
+    result = subprocess.run(
+        [sys.executable, "-m", "rigcli.cli.batch", str(inputs), "-o", str(out), "--skeletons", str(skeletons),
+         "--skinning", "prior", "--workers", "1", "--motion", str(WALK), "--report", str(tmp_path / "report.json")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 1, result.stderr
+    files = {Path(entry["input"]).stem: entry for entry in json.loads((tmp_path / "report.json").read_text())["files"]}
+    assert files["khronos_CesiumMan"]["status"] == "ok" and files["khronos_Fox"]["status"] == "failed"
+    assert "humanoid" in files["khronos_Fox"]["error"]
+    assert sorted(p.name for p in out.iterdir()) == ["khronos_CesiumMan.glb"]
+    (animation,) = pygltflib.GLTF2().load(str(out / "khronos_CesiumMan.glb")).animations
+    assert animation.name == "cmu_131_01_walk"

@@ -28,7 +28,9 @@ from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.export.formats import FORMATS
+from rigcli.export.retarget import motion_roles
 from rigcli.io.atomic import check_writable
+from rigcli.io.bvh import read_bvh
 from rigcli.io.mesh import SUPPORTED_EXTENSIONS
 from rigcli.pipeline import ModelMissing, Rigger
 from rigcli.threads import default_workers
@@ -62,12 +64,14 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("--timeout", type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Seconds one file may take; then its worker is stopped and replaced.")
 @click.option("--report", type=click.Path(path_type=Path), help="Write a JSON report of every file here.")
+@click.option("--motion", "motion_path", type=click.Path(path_type=Path), metavar="CLIP.bvh",
+              help="Play this BVH motion capture on every rig (humanoids; .glb, .gltf and .fbx outputs).")
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 @rigger_options
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str, ordering: str,
             generator: str, draws: int, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
-            report: Path | None, ray_address: str | None) -> int:
+            report: Path | None, ray_address: str | None, motion_path: Path | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
     Exit code 0 when every file is rigged (now or, with --skip-existing, before), 1 when any failed
@@ -81,8 +85,11 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
         raise RigcliError(f"no mesh files ({', '.join(SUPPORTED_EXTENSIONS)}) in {in_dir}{hint}")
     make_folder(out_dir)
     todo, results = triage(tasks, skip_existing)
+    motion = read_bvh(motion_path) if motion_path is not None else None
+    if motion is not None:
+        motion_roles(motion)  # a clip that is no humanoid's fails before any file is rigged
     settings = WorkerSettings(Rigger(ordering, skinning=skinning, generator=generator, draws=draws, up=up),
-                              generate=skeletons is None)
+                              generate=skeletons is None, motion=motion)
     start = time.perf_counter()
     try:
         with progress(in_dir.resolve(), len(tasks), results) as show:

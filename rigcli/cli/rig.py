@@ -77,7 +77,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     try:
         mesh = rigger.upright(load_mesh(input_path))
         bones = rigger.skeleton(mesh, read_rignet(skeleton)[0] if skeleton is not None else None)
-        clip = retarget(motion, bones, name=motion_path.stem) if motion is not None else None
+        clip = retarget(motion, bones) if motion is not None else None
         if skeleton_only is not None:
             write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
             log.info("wrote %s", skeleton_only)

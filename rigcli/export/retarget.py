@@ -121,9 +121,9 @@ def ancestors(parents: np.ndarray, joint: int) -> set[int]:
     return found
 
 
-def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS, name: str = "motion") -> Clip:
-    """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`; `RigcliError` when the
-    skeleton is not a humanoid's, `InputError` when the motion is not."""
+def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
+    """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`, named as the motion;
+    `RigcliError` when the skeleton is not a humanoid's, `InputError` when the motion is not."""
     rig_roles = humanoid_roles(skeleton.joints, skeleton.parents)
     if rig_roles is None:
         raise RigcliError("--motion needs a humanoid, and the skeleton is not one (Y up, facing +Z)")
@@ -157,7 +157,7 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS, name: str = "
     parent_positions = np.where(moving[:, None], skeleton.joints[skeleton.parents], 0.0)
     translations = np.tile(skeleton.joints - parent_positions, (len(times), 1, 1))
     translations[:, targets["Hips"]] += hips_travel(positions, rest, sources, skeleton.joints, targets, heading)
-    return Clip(name, times, continuous(quaternions), translations, fps)
+    return Clip(motion.name, times, continuous(quaternions), translations, fps)
 
 
 def resampled(motion: Motion, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

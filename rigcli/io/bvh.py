@@ -8,7 +8,7 @@ a child's offset). Angles are in degrees. The rest pose is every channel at zero
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ CHANNEL_NAMES = {f"{axis}{kind}" for axis in AXES for kind in ("position", "rota
 class Motion:
     """A BVH clip: joints `names`, `parents` (-1 for the root), rest `offsets` `(J,3)` from their
     parents, each joint's channel names in file order, and `frames` `(F,C)` of all joints' channel
-    values side by side, `frame_time` seconds apart."""
+    values side by side, `frame_time` seconds apart; `name` is the file's, without its suffix."""
 
     names: tuple[str, ...]
     parents: np.ndarray
@@ -32,6 +32,7 @@ class Motion:
     channels: tuple[tuple[str, ...], ...]
     frames: np.ndarray
     frame_time: float
+    name: str = "motion"
 
     def rest_positions(self) -> np.ndarray:
         """`(J,3)` joint positions in the rest pose (all channels at zero)."""
@@ -86,7 +87,7 @@ def read_bvh(path: str | os.PathLike) -> Motion:
     except OSError as error:
         raise InputError(f"cannot read motion file {path}: {error.strerror or error}") from error
     try:
-        return parse_bvh(text)
+        return replace(parse_bvh(text), name=path.stem)
     except ValueError as error:
         raise InputError(f"{path}: not a usable BVH file: {error}") from None
 
