@@ -8,6 +8,7 @@ a child's offset). Angles are in degrees. The rest pose is every channel at zero
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -94,9 +95,10 @@ def read_bvh(path: str | os.PathLike) -> Motion:
 
 def parse_bvh(text: str) -> Motion:
     """The clip in BVH `text`; `ValueError` saying what is malformed."""
-    head, separator, motion = text.partition("MOTION")
-    if not separator:
+    sections = re.split(r"^\s*MOTION\s*$", text, maxsplit=1, flags=re.MULTILINE)  # not a joint named MOTION1
+    if len(sections) < 2:
         raise ValueError("no MOTION section")
+    head, motion = sections
     tokens = head.split()
     if tokens[:1] != ["HIERARCHY"]:
         raise ValueError("it does not start with HIERARCHY")
