@@ -90,7 +90,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
                 given = read_rignet(skeleton)[0] if skeleton is not None else None
             prepared = Prepared(mesh)  # what the skeleton and the weights both use
             bones = rigger.skeleton(mesh, given, prepared)
-            clip = retarget(motion, bones, name=motion_path.stem) if motion is not None else None
+            clip = retarget(motion, bones) if motion is not None else None
             if skeleton_only is not None:
                 with stage("writing"):
                     write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
