@@ -162,7 +162,7 @@ def test_one_part_meshes_blend_the_model_with_the_prior_and_others_take_the_mode
 @pytest.mark.slow
 @requires_shared
 def test_shipped_model_improves_on_the_prior_where_it_is_worst() -> None:
-    # A 13-part robot from the test set, never trained on: the prior's L1 there is 1.44, the worst but two.
+    # A 13-part robot from the test set, never trained on: the prior's L1 there is 0.72, among its worst.
     mesh = load_mesh(RIGGED / "godot_platformer_enemy.obj")
     skeleton, truth = read_rignet(RIGGED / "godot_platformer_enemy_rig.txt", len(mesh.vertices))
     prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
