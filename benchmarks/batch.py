@@ -1,7 +1,6 @@
 """Batch throughput: models per minute with 1 and 2 workers on the same folder, and peak memory.
 
     python benchmarks/batch.py [--data ../shared/data/rigged] [--models 4] [--workers 1 2] [--skeletons]
-                               [--skinning diffusion|prior]
 
 The folder is the `--models` smallest OBJ models of `--data` (linked, not copied). Each worker count
 runs `rig-batch` in a child process into a fresh output folder, and the time is the whole run as a
@@ -24,8 +23,6 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from rigcli.choices import SKINNINGS
-
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
 
@@ -35,7 +32,6 @@ def main() -> None:
     parser.add_argument("--models", type=int, default=4)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--skeletons", action="store_true", help="skin to the given skeletons, do not generate")
-    parser.add_argument("--skinning", choices=SKINNINGS, default="diffusion")
     args = parser.parse_args()
     models = sorted((p for p in args.data.glob("*.obj") if p.with_name(f"{p.stem}_rig.txt").is_file()),
                     key=lambda p: p.stat().st_size)[: args.models]
@@ -47,11 +43,11 @@ def main() -> None:
         for model in models:
             (inputs / model.name).symlink_to(model.resolve())
             (skeletons / f"{model.stem}_rig.txt").symlink_to(model.with_name(f"{model.stem}_rig.txt").resolve())
-        options = ["--skinning", args.skinning] + (["--skeletons", str(skeletons)] if args.skeletons else [])
+        options = ["--skeletons", str(skeletons)] if args.skeletons else []
         runs = [run(inputs, Path(scratch, f"out{n}"), n, options) for n in args.workers]
 
-    table = Table(title=f"rig-batch on {len(models)} models ({'given' if args.skeletons else 'generated'} skeletons, "
-                        f"{args.skinning} skinning), {os.cpu_count()} cores")
+    table = Table(title=f"rig-batch on {len(models)} models ({'given' if args.skeletons else 'generated'} skeletons), "
+                        f"{os.cpu_count()} cores")
     for column in ("workers", "rigged", "wall s", "models/min", "vs first row", "mean s/model", "peak MB/worker"):
         table.add_column(column, justify="right")
     for n, (rigged, seconds, per_model, peak_mb) in zip(args.workers, runs):

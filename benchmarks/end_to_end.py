@@ -1,13 +1,12 @@
 """End to end: the seconds and peak memory of each stage of `rig`, on meshes of 5k to 1M faces.
 
     python benchmarks/end_to_end.py [--sizes 5k,20k,100k[,1m]] [--models magicarticulate_boy|all|none]
-                                    [--generator learned[,geometric]] [--skinning diffusion[,prior]]
+                                    [--generator learned[,geometric]]
                                     [--repeat 1] [--json OUT.json]
 
 Each size is a procedural humanoid (rigcli.data.synth) meshed to about that many faces, midpoint
 subdivided past 100k; `--models` adds the ../shared/data/unrigged models by name. Every input is
-rigged once per pair of `--generator` and `--skinning` values, the first pair (by default the
-shipped models) being the one the others' times are compared with, each run in a fresh process as
+rigged once per `--generator` value, the first (by default the shipped model) being the one the others' times are compared with, each run in a fresh process as
 a user runs `rig`: interpreter start-up and imports included, outputs written to a GLB. The stages
 and their seconds are the pipeline's own (rigcli.stages); "start-up" is the rest of the process's
 time: the interpreter, imports, the final line. A stage's peak is the largest resident memory of the
@@ -32,8 +31,8 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 UNRIGGED = SHARED / "data" / "unrigged"
 CACHE = Path(tempfile.gettempdir()) / "rigcli-end-to-end"
 # The pipeline's stages in the order they run; any others follow.
-ORDER = ("loading", "up axis", "loading models", "voxels", "remesh", "sampling", "skeleton",
-         "skinning prior", "skinning model", "writing", "preview")
+ORDER = ("loading", "up axis", "proxy", "loading models", "voxels", "remesh", "sampling", "skeleton",
+         "skinning", "carrying weights", "writing", "preview")
 # Faces up to which the humanoid is meshed directly; larger sizes subdivide it (each split makes 4 faces of 1).
 MESHED = 100_000
 
@@ -46,7 +45,6 @@ def main() -> None:
     parser.add_argument("--models", default="magicarticulate_boy",
                         help=f"models of {UNRIGGED} by name, comma-separated, or all, or none")
     parser.add_argument("--generator", default="learned", help="skeleton generators, comma-separated")
-    parser.add_argument("--skinning", default="diffusion", help="skinnings, comma-separated")
     parser.add_argument("--repeat", type=int, default=1, help="runs per setting; the median's is shown")
     parser.add_argument("--json", type=Path, help="also write every run's figures here")
     args = parser.parse_args()
@@ -54,18 +52,18 @@ def main() -> None:
     from rich.console import Console
 
     inputs = [procedural(count(size)) for size in args.sizes.split(",") if size] + shared_models(args.models)
-    settings = list(itertools.product(args.generator.split(","), args.skinning.split(",")))
+    settings = args.generator.split(",")
     console = Console()
     if not console.is_terminal:
         console = Console(width=200)  # a column per stage: wider than a terminal's 80
     runs = []
-    for path, (generator, skinning) in itertools.product(inputs, settings):
-        repeats = [rig_once(path, generator, skinning) for _ in range(args.repeat)]
+    for path, generator in itertools.product(inputs, settings):
+        repeats = [rig_once(path, generator) for _ in range(args.repeat)]
         run = sorted(repeats, key=lambda r: r["seconds"])[len(repeats) // 2]
-        run.update(input=path.stem, faces=faces(path), generator=generator, skinning=skinning,
+        run.update(input=path.stem, faces=faces(path), generator=generator,
                    all_seconds=[r["seconds"] for r in repeats])
         runs.append(run)
-        console.print(f"{path.stem} {generator}/{skinning}: {run['seconds']:.1f} s, {run['peak']:.0f} MiB"
+        console.print(f"{path.stem} {generator}: {run['seconds']:.1f} s, {run['peak']:.0f} MiB"
                       + ("" if run["code"] == 0 else f" (exit {run['code']}: {run['error']})"))
     console.print(table(runs, settings[0], "seconds"))
     console.print(table(runs, settings[0], "peak"))
@@ -73,12 +71,12 @@ def main() -> None:
         args.json.write_text(json.dumps(runs, indent=1))
 
 
-def rig_once(path: Path, generator: str, skinning: str) -> dict:
+def rig_once(path: Path, generator: str) -> dict:
     """`rig PATH -o OUT.glb` in a fresh process: its seconds, peak MiB, exit code and stages."""
     with tempfile.TemporaryDirectory() as folder:
         timings = Path(folder) / "stages.json"
         command = [sys.executable, __file__, "--child", str(timings), str(path), "-o", f"{folder}/out.glb",
-                   "--generator", generator, "--skinning", skinning]
+                   "--generator", generator]
         start = time.perf_counter()
         with open(Path(folder) / "stderr", "w") as stderr:
             process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
@@ -131,7 +129,7 @@ def child(timings: Path, args: list[str]) -> None:
         timings.write_text(json.dumps(stages))
 
 
-def table(runs: list[dict], baseline: tuple[str, str], field: str):
+def table(runs: list[dict], baseline: str, field: str):
     """Each run a row, each stage's `field` (seconds or peak MiB) a column, with the total and,
     for seconds, its ratio to the `baseline` setting's run on the same input and the CPU seconds
     of the process (which a busy machine changes less than the wall-clock time)."""
@@ -141,11 +139,11 @@ def table(runs: list[dict], baseline: tuple[str, str], field: str):
                    key=lambda name: ORDER.index(name) if name in ORDER else len(ORDER))
     seconds = field == "seconds"
     result = Table(title="seconds per stage" if seconds else "peak resident MiB per stage")
-    for column in ("input", "faces", "generator", "skinning", *names, "start-up" if seconds else None,
+    for column in ("input", "faces", "generator", *names, "start-up" if seconds else None,
                    "total" if seconds else "peak", "× first" if seconds else None, "cpu" if seconds else None):
         if column is not None:
-            result.add_column(column, justify="left" if column in ("input", "generator", "skinning") else "right")
-    base = {run["input"]: run["seconds"] for run in runs if (run["generator"], run["skinning"]) == baseline}
+            result.add_column(column, justify="left" if column in ("input", "generator") else "right")
+    base = {run["input"]: run["seconds"] for run in runs if run["generator"] == baseline}
     for run in runs:
         cells = [f"{run['stages'][name][field]:.{1 if seconds else 0}f}" if name in run["stages"] else ""
                  for name in names]
@@ -157,7 +155,7 @@ def table(runs: list[dict], baseline: tuple[str, str], field: str):
         else:
             cells.append(f"{run['peak']:.0f}")
         failed = "" if run["code"] == 0 else " (failed)"
-        result.add_row(run["input"] + failed, f"{run['faces']:,}", run["generator"], run["skinning"], *cells)
+        result.add_row(run["input"] + failed, f"{run['faces']:,}", run["generator"], *cells)
     return result
 
 

@@ -1,13 +1,11 @@
 """Time and peak memory of skinning at 5k, 20k and 100k vertices, next to Blender's bone heat.
 
-    python benchmarks/skinning.py [--model weights/skinning.pt] [--bpy-python PYTHON] [--bone-heat-scale 1]
+    python benchmarks/skinning.py [--bpy-python PYTHON] [--bone-heat-scale 1]
 
 One procedural humanoid (rigcli.data.synth) and its skeleton, 2 units across (a person in metres),
 subdivided and decimated to each vertex count. Each measurement runs in a fresh process and gives
-seconds and the peak resident memory the call adds (peak_memory.py, which sees torch's allocations too):
-the bone heat prior alone, after a warm-up call on a small mesh; the prior and the diffusion model on it
-(`--model`: shipped weights or a training checkpoint; loading it is not counted), likewise; and bone
-heat on the same mesh and skeleton (bone_heat.py; Blender's parenting alone, not building the scene).
+seconds and the peak resident memory the call adds (peak_memory.py): rigcli's bone heat prior, after
+a warm-up call on a small mesh, and Blender's bone heat on the same mesh and skeleton (bone_heat.py; Blender's parenting alone, not building the scene).
 Ratios are to the prior.
 """
 
@@ -28,16 +26,15 @@ from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
 from peak_memory import measured
 from preprocess import with_face_count
 from rigcli.data.synth.generate import generate
-from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
-from skinning_quality import add_model_option, checkpoint_label, chosen_checkpoint
+from rigcli.skinning.heat import skinning_prior
 
 VERTEX_COUNTS = (5_000, 20_000, 100_000)
-WARM_UP = 1_000  # vertices of the mesh that pays for lazy initialization (torch, scipy) before timing
+WARM_UP = 1_000  # vertices of the mesh that pays for lazy initialization (scipy, open3d) before timing
 T = TypeVar("T")
 
-SEED = 0  # of the humanoid: 60 joints, within the skinning model's 64
+SEED = 0  # of the humanoid: 60 joints
 SIZE = 2.0  # the humanoid's largest extent: a person in metres, Blender's unit (bone heat depends on it)
 
 
@@ -51,12 +48,11 @@ def humanoid(vertex_count: int) -> tuple[Mesh, Skeleton]:
     return Mesh.from_arrays(SIZE * cube.apply(vertices), faces), skeleton
 
 
-def cost(mesh: Mesh, skeleton: Skeleton, checkpoint: Path | None) -> tuple[float, float]:
-    """Seconds and peak MiB of `rig`'s weights: the prior, and the diffusion model on top of it given
-    a checkpoint; run it in a fresh process (see peak_memory.py)."""
-    rigger = Rigger(skinning="prior" if checkpoint is None else "diffusion", skinning_checkpoint=checkpoint)
-    rigger.weights(*humanoid(WARM_UP))
-    _, seconds, mib = measured(rigger.weights, mesh, skeleton)
+def cost(mesh: Mesh, skeleton: Skeleton) -> tuple[float, float]:
+    """Seconds and peak MiB of `rig`'s weights; run it in a fresh process (see peak_memory.py)."""
+    weights = lambda mesh, skeleton: skinning_prior(mesh.vertices, mesh.faces, skeleton)
+    weights(*humanoid(WARM_UP))
+    _, seconds, mib = measured(weights, mesh, skeleton)
     return seconds, mib
 
 
@@ -67,27 +63,19 @@ def in_fresh_process(function: Callable[..., T], *args) -> T:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_model_option(parser)
     add_bone_heat_options(parser)
     args = parser.parse_args()
-    checkpoint = chosen_checkpoint(args.model)
     python = bpy_python(args.bpy_python)
 
     meshes = [humanoid(count) for count in VERTEX_COUNTS]
     table = Table(title=f"skinning cost, procedural humanoid, {len(meshes[0][1])} joints"
-                        + ("" if checkpoint is None else f"; diffusion: {checkpoint_label(checkpoint)}")
                         + ("" if python is None else f"; bone heat at scale {args.bone_heat_scale:g}"))
-    for column in ("V", "F", "prior s", "MiB", "+diffusion s", "MiB", "x prior", "bone heat s", "MiB", "x prior",
+    for column in ("V", "F", "prior s", "MiB", "bone heat s", "MiB", "x prior",
                    "unweighted"):
         table.add_column(column, justify="right")
     for mesh, skeleton in meshes:
-        seconds, mib = in_fresh_process(cost, mesh, skeleton, None)
+        seconds, mib = in_fresh_process(cost, mesh, skeleton)
         row = [str(len(mesh.vertices)), str(len(mesh.faces)), f"{seconds:.2f}", f"{mib:.0f}"]
-        if checkpoint is None:
-            row += ["", "", ""]
-        else:
-            diffusion_seconds, diffusion_mib = in_fresh_process(cost, mesh, skeleton, checkpoint)
-            row += [f"{diffusion_seconds:.2f}", f"{diffusion_mib:.0f}", f"{diffusion_seconds / seconds:.1f}"]
         if python is None:
             row += ["", "", "", ""]
         else:

@@ -1,13 +1,12 @@
-"""Skinning quality and time of the bone heat prior, the diffusion model and Blender's bone heat.
+"""Skinning quality and time of rigcli's bone heat prior and Blender's bone heat.
 
-    python benchmarks/skinning_quality.py [--model weights/skinning.pt] [--data ../shared/data/rigged]
-                                          [--every 1] [--bpy-python PYTHON] [--bone-heat-scale 1] [--json out.json]
+    python benchmarks/skinning_quality.py [--data ../shared/data/rigged] [--every 1] [--bpy-python PYTHON]
+                                          [--bone-heat-scale 1] [--json out.json]
 
 For every NAME.obj + NAME_rig.txt in the folder (or every `--every`th by sorted name: `--every 14` on
 ../shared/data/train is the held-out check, rigs no constant was chosen on), each method's weights on the ground-truth skeleton are
 scored against the artist's (precision/recall of influences > 1e-4, average L1 per vertex, deformation
-error over 10 random poses in the unit cube): rigcli's bone heat prior; the diffusion model on top of it (`--model`: shipped weights or a training checkpoint; its time includes the prior's);
-and Blender's Automatic Weights (bone heat, see bone_heat.py; its time is Blender's parenting alone).
+error over 10 random poses in the unit cube): rigcli's bone heat prior (rigcli.skinning.heat) and Blender's Automatic Weights (bone heat, see bone_heat.py; its time is Blender's parenting alone).
 Every method runs in this one process. The summary gives ratios to the prior and on how many models each
 method beats it, over all models and over one-part and multi-part meshes apart.
 """
@@ -21,7 +20,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import torch
 from rich.console import Console
 from rich.table import Table
 
@@ -29,8 +27,7 @@ from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
 from rigcli.eval.skinning import Weights, deformation_error, skinning_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import skinning_path
-from rigcli.pipeline import Rigger
+from rigcli.skinning.heat import skinning_prior
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 
@@ -57,14 +54,9 @@ def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
     return method
 
 
-def methods(checkpoint: Path | None, python: str | None, scale: float) -> dict[str, Method]:
-    """The prior always; diffusion given a checkpoint, Blender's bone heat given a bpy Python (Blender
-    seeing the mesh times `scale`)."""
-    chosen = {"prior": timed(Rigger(skinning="prior").weights)}
-    if checkpoint is not None:
-        rigger = Rigger(skinning="diffusion", skinning_checkpoint=checkpoint)
-        rigger.skinning_model  # loaded before the first model is timed
-        chosen["diffusion"] = timed(rigger.weights)
+def methods(python: str | None, scale: float) -> dict[str, Method]:
+    """The prior always; Blender's bone heat given a bpy Python (Blender seeing the mesh times `scale`)."""
+    chosen = {"prior": timed(lambda mesh, skeleton: skinning_prior(mesh.vertices, mesh.faces, skeleton))}
     if python is not None:
         def blender(mesh: Mesh, skeleton: Skeleton) -> tuple[np.ndarray, float]:
             result = bone_heat(mesh.vertices, mesh.faces, skeleton, python, scale)
@@ -96,45 +88,24 @@ def evaluate(folder: Path, name: str, chosen: dict[str, Method]) -> dict:
     return row
 
 
-def add_model_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--model", type=Path, help=f"skinning weights or a training checkpoint (default {skinning_path()})")
-
-
-def chosen_checkpoint(choice: Path | None) -> Path | None:
-    """`--model`, else the shipped weights; None (with a note on stdout) when there are none."""
-    if choice is None and not skinning_path().is_file():
-        print(f"diffusion skipped: {skinning_path()} does not exist (pass --model, e.g. a training checkpoint)")
-        return None
-    return choice or skinning_path()
-
-
-def checkpoint_label(path: Path) -> str:
-    """The path, and the training step when the checkpoint records one."""
-    step = torch.load(path, map_location="cpu", weights_only=True).get("step")
-    return str(path) if step is None else f"{path}, step {step}"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_model_option(parser)
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--every", type=int, default=1, help="only every Nth model by sorted name")
     parser.add_argument("--json", type=Path)
     add_bone_heat_options(parser)
     args = parser.parse_args()
-    checkpoint = chosen_checkpoint(args.model)
-    chosen = methods(checkpoint, bpy_python(args.bpy_python), args.bone_heat_scale)
+    chosen = methods(bpy_python(args.bpy_python), args.bone_heat_scale)
 
     names = sorted(p.name[: -len("_rig.txt")] for p in args.data.glob("*_rig.txt"))[:: args.every]
-    evaluate(args.data, names[0], chosen)  # first calls pay for lazy initialization (torch, scipy): not timed
+    evaluate(args.data, names[0], chosen)  # first calls pay for lazy initialization (scipy, open3d): not timed
     rows = {name: evaluate(args.data, name, chosen) for name in names}
     # Per method, each model's count of vertices left with no weight.
     unweighted = {key: [row[key]["unweighted"] for row in rows.values()] for key in chosen}
 
     console = Console(width=140)
     for key in chosen:
-        title = key + (f" ({checkpoint_label(checkpoint)})" if key == "diffusion" else "")
-        table = Table(title=f"{title} on {args.data}")
+        table = Table(title=f"{key} on {args.data}")
         for column in ("model", "V", "J", "parts", "prec%", "rec%", "L1", "deform", "s", "unweighted"):
             table.add_column(column, justify="left" if column == "model" else "right")
         for name, row in rows.items():
@@ -150,9 +121,8 @@ def main() -> None:
             console.print(summary(f"{group}: mean over {len(members)} models, ground-truth skeletons", members, chosen))
     print(FOOTNOTE)
     if args.json:
-        label = checkpoint and checkpoint_label(checkpoint)
         mean = {key: mean_of(rows.values(), key) for key in chosen}
-        args.json.write_text(json.dumps({"checkpoint": label, "models": rows, "mean": mean}, indent=1))
+        args.json.write_text(json.dumps({"models": rows, "mean": mean}, indent=1))
 
 
 def mean_of(rows, key: str) -> dict[str, float]:

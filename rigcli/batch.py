@@ -214,8 +214,6 @@ class Worker:
         try:
             if self.settings.generate and self.rigger.generator == "learned":
                 self.rigger.joint_selector
-            if self.rigger.skinning == "diffusion":
-                self.rigger.skinning_model
             if self.rigger.up == "auto":
                 self.rigger.up_scorer
         except ModelMissing as error:

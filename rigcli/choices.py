@@ -1,7 +1,6 @@
 """The names the command line offers for each setting, apart from the modules that act on them:
 those load numpy, trimesh and torch, and `rig --help` should not wait for them."""
 
-SKINNINGS = ("diffusion", "prior")
 UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
 GENERATORS = ("learned", "geometric")
 NAMINGS = ("generic", "mixamo")

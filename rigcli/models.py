@@ -45,10 +45,6 @@ def selector_path() -> Path:
     return models_folder() / "selector.pt"
 
 
-def skinning_path() -> Path:
-    return models_folder() / "skinning.pt"
-
-
 def up_path() -> Path:
     return models_folder() / "up.pt"
 

@@ -11,10 +11,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
-from rigcli.models import selector_path, skinning_path, up_path
+from rigcli.models import selector_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
-from rigcli.preprocess.sample import POINT_COUNT
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
 from rigcli.skeleton.tokens import ordered
@@ -25,7 +24,6 @@ from rigcli.stages import stage
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
     from rigcli.skeleton.select import JointSelector
-    from rigcli.skinning.model import SkinningDenoiser
 
 log = logging.getLogger("rigcli")
 
@@ -42,12 +40,10 @@ class Rigger:
 
     ordering: str = "spatial"
     seed: int = 0
-    skinning: str = "diffusion"
     generator: str = "learned"
     naming: str = "generic"
     up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
     selector_checkpoint: Path | None = None
-    skinning_checkpoint: Path | None = None
 
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
         """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model
@@ -88,19 +84,11 @@ class Rigger:
         return Rig(mesh, skeleton, prepared.carry_back(self.weights(prepared, skeleton)))
 
     def weights(self, prepared: Prepared, skeleton: Skeleton) -> np.ndarray:
-        """`(V,J)` skinning weights of the prepared mesh: the bone heat prior, refined by the
-        diffusion model unless `skinning` is "prior"."""
+        """`(V,J)` skinning weights of the prepared mesh: the bone heat prior (rigcli.skinning.heat)."""
         mesh = prepared.mesh
         solid = prepared.solid(heat.RESOLUTION)
-        with stage("skinning prior"):
-            prior = skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
-        if self.skinning == "prior":
-            return prior
-        from rigcli.skinning.predict import diffusion_weights
-
-        model, points = self.skinning_model, prepared.points(POINT_COUNT, self.seed)
-        with stage("skinning model"):
-            return diffusion_weights(mesh, skeleton, prior, model, self.seed, points)
+        with stage("skinning"):
+            return skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
 
     def generated_skeleton(self, prepared: Prepared) -> Skeleton:
         """The learned skeleton of the prepared mesh, or with `generator` "geometric" its simplified
@@ -140,16 +128,6 @@ class Rigger:
             from rigcli.preprocess.up_scorer import load_up_scorer
 
             return load_up_scorer(up_path())
-
-    @cached_property
-    def skinning_model(self) -> SkinningDenoiser:
-        path = self.skinning_checkpoint or skinning_path()
-        if not path.is_file():
-            raise ModelMissing(f"no skinning model is installed ({path} is missing); use --skinning prior")
-        with stage("loading models"):
-            from rigcli.skinning.predict import load_denoiser
-
-            return load_denoiser(path)
 
 
 def name_joints(skeleton: Skeleton, naming: str) -> Skeleton:

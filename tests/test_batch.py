@@ -1,8 +1,7 @@
 """`rig-batch` as a user meets it: bad files reported and passed over, hung and killed workers
 replaced, interrupted batches resumed, whole outputs or none, and the same on Ray.
 
-The models are skinned with the bone heat prior to the example's own skeleton (`--skinning prior
---skeletons`), so each takes seconds. A
+The models are skinned to the example's own skeleton (`--skeletons`), so each takes seconds. A
 named pipe stands in for a file that hangs its reader (as on a stalled network mount): opening it
 blocks until someone writes, and only a glTF reader opens it (trimesh refuses non-regular files).
 """
@@ -56,7 +55,7 @@ def models(root: Path, names: list[str]) -> tuple[Path, Path]:
 
 def given(skeletons: Path) -> tuple[str | Path, ...]:
     """The options that rig to the given skeletons with the prior: no model, seconds per file."""
-    return "--skeletons", skeletons, "--skinning", "prior"
+    return "--skeletons", skeletons
 
 
 def statuses(report: Path, inputs: Path) -> dict[str, dict]:
@@ -239,12 +238,11 @@ def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
     checkout = tmp_path / "checkout"
     shutil.copytree(ROOT / "rigcli", checkout / "rigcli", ignore=shutil.ignore_patterns("__pycache__"))
     (checkout / "weights").mkdir()
-    inputs, skeletons = models(tmp_path, ["a.obj"])
-    result = rig_batch(inputs, "-o", tmp_path / "out", "--skeletons", skeletons, "--skinning", "diffusion",
-                       cwd=checkout)
+    inputs, _ = models(tmp_path, ["a.obj"])
+    result = rig_batch(inputs, "-o", tmp_path / "out", cwd=checkout)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no skinning model" in lines[0] and str(checkout) in lines[0], result.stderr
+    assert len(lines) == 1 and "no skeleton model" in lines[0] and str(checkout) in lines[0], result.stderr
     assert not tree(tmp_path / "out")
 
 

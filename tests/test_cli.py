@@ -84,7 +84,7 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering
 
 @pytest.mark.slow
 def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
-    result = rig(MANNEQUIN, "--generator", "geometric", "--skinning", "prior", "-o", tmp_path / "out.glb",
+    result = rig(MANNEQUIN, "--generator", "geometric", "-o", tmp_path / "out.glb",
                  "--skeleton-only", tmp_path / "out_rig.txt")
     assert result.returncode == 0, result.stderr
     generated = read_rignet(tmp_path / "out_rig.txt")[0]
@@ -96,16 +96,14 @@ def test_geometric_generator_needs_no_model(tmp_path: Path) -> None:
     assert np.median(nearest) < 0.1 * height
 
 
-@pytest.mark.parametrize("words", ["no skeleton model", "no skinning model"])
 def test_a_missing_model_is_one_line_and_exit_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                 capsys: pytest.CaptureFixture, words: str) -> None:
+                                                 capsys: pytest.CaptureFixture) -> None:
     monkeypatch.setattr(rigcli.models, "models_folder", lambda: tmp_path / "nowhere")
-    skeleton = [] if "skeleton" in words else ["--skeleton", str(MANNEQUIN_RIG), "--skinning", "diffusion"]
     with pytest.raises(SystemExit) as exit:
-        run(rig_command, [str(MANNEQUIN), "-o", str(tmp_path / "out.glb"), *skeleton])
+        run(rig_command, [str(MANNEQUIN), "-o", str(tmp_path / "out.glb")])
     assert exit.value.code == 2
     error = capsys.readouterr().err
-    assert words in error and len(error.strip().splitlines()) == 1
+    assert "no skeleton model" in error and len(error.strip().splitlines()) == 1
     assert not (tmp_path / "out.glb").exists()
 
 

@@ -7,7 +7,6 @@ fails as mixing a GPU's and the CPU's does.
 
 from __future__ import annotations
 
-from functools import partial
 
 import numpy as np
 import pytest
@@ -18,9 +17,6 @@ from torch.utils._pytree import tree_flatten, tree_map_only
 from rigcli.rig import Skeleton
 from rigcli.skeleton import train_selector
 from rigcli.skeleton.select import JointSelector, SelectorConfig
-from rigcli.skinning import train as skinning_train
-from rigcli.skinning.model import POINT_COLUMNS, SkinningDenoiser, SkinningModelConfig
-from rigcli.skinning.predict import sample_weights
 
 # The device the model reports: tensors said to go there stay on the CPU, tagged.
 ELSEWHERE = torch.device("meta")
@@ -95,9 +91,6 @@ def tag(result, elsewhere: bool):
 
 
 TINY_SELECTOR = SelectorConfig(width=16, heads=2, layers=1)
-TINY_SKINNING = SkinningModelConfig(width=16, heads=2, latents=4, shape_tokens=2, stages=1, blocks_per_stage=1,
-                                    pair_width=4, points=64, max_joints=8)
-
 
 def test_a_tensor_left_on_the_cpu_fails_and_one_moved_to_the_models_device_runs() -> None:
     model = torch.nn.Linear(3, 2)
@@ -113,14 +106,6 @@ def test_a_tensor_left_on_the_cpu_fails_and_one_moved_to_the_models_device_runs(
         assert model(torch.zeros(4, 3, device=device)).cpu().numpy().shape == (4, 2)
 
 
-def five_joints() -> tuple[np.ndarray, np.ndarray]:
-    """A hip, spine, head and two arms, and 300 points with normals around them, in the unit cube."""
-    joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [-0.25, 0, 0.1], [0.3, 0, 0.1]])
-    rng = np.random.default_rng(0)
-    cloud = np.hstack([rng.uniform(-0.4, 0.4, (300, 3)), np.tile([0.0, 1.0, 0.0], (300, 1))])
-    return joints, cloud
-
-
 def test_selector_validation_keeps_its_tensors_on_the_models_device() -> None:
     joints = np.array([[0, 0, -0.3], [0, 0, 0], [0, 0, 0.3], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]])
     curve = Skeleton(joints, np.array([-1, 0, 1, 1, 3, 4]), tuple("abcdef"))
@@ -134,19 +119,3 @@ def test_selector_validation_keeps_its_tensors_on_the_models_device() -> None:
     with Elsewhere(model):
         scores = validate(model)
     assert np.isfinite(scores["loss"]) and np.isfinite(scores["cd_j2j"])
-
-
-def test_skinning_validation_keeps_its_tensors_on_the_models_device(monkeypatch) -> None:
-    # One short draw walks every path of the sampler; all 25 steps of 4 draws only take longer.
-    monkeypatch.setattr(skinning_train, "sample_weights", partial(sample_weights, steps=3, samples=1))
-    joints, cloud = five_joints()
-    rng = np.random.default_rng(1)
-    points = np.hstack([cloud, rng.uniform(0, 1, (len(cloud), POINT_COLUMNS - 6))]).astype(np.float32)
-    weights, prior = (rng.dirichlet(np.ones(5), len(cloud)).astype(np.float16) for _ in range(2))
-    example = skinning_train.SkinExample(points, weights, prior, joints.astype(np.float32), np.array([-1, 0, 1, 1, 1]), "five")
-    torch.manual_seed(0)
-    model = SkinningDenoiser(TINY_SKINNING).eval()
-    validate = skinning_train.validation([example], TINY_SKINNING, queries=32)
-    with Elsewhere(model):
-        scores = validate(model)
-    assert np.isfinite(scores["l1"])

@@ -210,7 +210,7 @@ def test_damaged_files_give_a_result_or_one_clean_line(tmp_path: Path, capsys: p
         output = tmp_path / "rigged.glb"
         mesh, skeleton = (MANNEQUIN, path) if path.name.endswith("_rig.txt") else (path, MANNEQUIN_RIG)
         with pytest.raises(SystemExit) as exit:
-            run(rig_command, [str(mesh), "--skeleton", str(skeleton), "--skinning", "prior", "-o", str(output)])
+            run(rig_command, [str(mesh), "--skeleton", str(skeleton), "-o", str(output)])
         error = capsys.readouterr().err
         assert exit.value.code == 1 and len(error.strip().splitlines()) == 1, (path.name, error)
         assert not output.exists()

@@ -295,7 +295,7 @@ def test_rig_refuses_a_clip_that_is_no_humanoids(tmp_path: Path) -> None:
 @requires_shared
 def test_rig_refuses_motion_on_a_rig_that_is_no_humanoid(tmp_path: Path) -> None:
     result = rig_command(RIGGED / "khronos_Fox.obj", "--skeleton", RIGGED / "khronos_Fox_rig.txt",
-                         "--skinning", "prior", "--motion", WALK,
+                         "--motion", WALK,
                          "-o", tmp_path / "fox.glb", "--skeleton-only", tmp_path / "fox_rig.txt")
     assert_one_error_line_and_no_output(result, tmp_path, "--motion", "humanoid")
 
@@ -312,7 +312,7 @@ def walking_man(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """CesiumMan, rigged to its own skeleton with the walk, in every animated format."""
     folder = tmp_path_factory.mktemp("walk")
     result = rig_command(RIGGED / "khronos_CesiumMan.obj", "--skeleton", RIGGED / "khronos_CesiumMan_rig.txt",
-                         "--skinning", "prior", "--motion", WALK,
+                         "--motion", WALK,
                          *(f"-o{folder / name}" for name in ("man.glb", "man.gltf", "man.fbx")))
     assert result.returncode == 0, result.stderr
     return folder
@@ -395,7 +395,7 @@ def test_rig_batch_plays_the_clip_on_its_humanoids_and_fails_the_others(tmp_path
         shutil.copy(RIGGED / f"{name}_rig.txt", skeletons)
     result = subprocess.run(
         [sys.executable, "-m", "rigcli.cli.batch", str(inputs), "-o", str(out), "--skeletons", str(skeletons),
-         "--skinning", "prior", "--workers", "1", "--motion", str(WALK), "--report", str(tmp_path / "report.json")],
+         "--workers", "1", "--motion", str(WALK), "--report", str(tmp_path / "report.json")],
         capture_output=True, text=True, timeout=300,
     )
     assert result.returncode == 1, result.stderr

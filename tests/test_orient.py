@@ -72,7 +72,7 @@ def test_rig_turns_a_z_up_model_y_up_and_keeps_its_rig_text_in_the_input_frame(t
     for source, up in (("upright", "y"), ("z_up", "auto"), ("z_up", "z")):
         outputs = (tmp_path / f"{source}_{up}.glb", tmp_path / f"{source}_{up}_rig.txt")
         result = rig(tmp_path / f"{source}.obj", "-o", outputs[0], "-o", outputs[1], "--up", up,
-                     "--generator", "geometric", "--skinning", "prior")
+                     "--generator", "geometric")
         assert result.returncode == 0, result.stderr
         assert ("up axis: z" in result.stderr) == (up == "auto")
         runs[source, up] = outputs

@@ -73,7 +73,7 @@ def rigged_on_a_proxy(monkeypatch):
     proxies = []
     decimate = proxy.decimate
     monkeypatch.setattr(proxy, "decimate", lambda *args: proxies.append(decimate(*args)) or proxies[-1])
-    rig = Rigger(skinning="prior").rig(mesh, skeleton)
+    rig = Rigger().rig(mesh, skeleton)
     assert len(proxies) == 1 and len(proxies[0][1]) <= len(mesh.faces) // 2
     return mesh, skeleton, rig
 

@@ -65,7 +65,7 @@ def test_output_equal_to_the_input_is_refused(tmp_path: Path, capsys: pytest.Cap
     before = digest(model)
     for output in (model, tmp_path / "hard.glb", tmp_path / "soft.glb", tmp_path / "." / "model.glb"):
         with pytest.raises(SystemExit) as exit:
-            run(rig_command, [str(model), "--skeleton", str(MANNEQUIN_RIG), "--skinning", "prior", "-o", str(output)])
+            run(rig_command, [str(model), "--skeleton", str(MANNEQUIN_RIG), "-o", str(output)])
         error = capsys.readouterr().err
         assert exit.value.code == 1 and "destroy the input" in error and len(error.strip().splitlines()) == 1
     assert digest(model) == before
@@ -80,7 +80,7 @@ def test_batch_output_equal_to_an_input_is_refused(tmp_path: Path) -> None:
     skeleton.write_bytes(MANNEQUIN_RIG.read_bytes())
     report = tmp_path / "report.json"
     result = run_module("rigcli.cli.batch", tmp_path / "in", "-o", tmp_path / "out", "--skeletons",
-                        tmp_path / "out", "--format", "rignet", "--skinning", "prior", "--report", report)
+                        tmp_path / "out", "--format", "rignet", "--report", report)
     assert result.returncode == 1, result.stderr
     entry = json.loads(report.read_text())["files"][0]
     assert entry["status"] == "failed" and "overwrite the input" in entry["error"]
@@ -118,7 +118,7 @@ def test_a_failed_output_takes_the_written_ones_with_it(tmp_path: Path, monkeypa
             raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(rigcli.export.formats, "write_glb", full_disk)
-    arguments = [str(MANNEQUIN), "--skeleton", str(MANNEQUIN_RIG), "--skinning", "prior",
+    arguments = [str(MANNEQUIN), "--skeleton", str(MANNEQUIN_RIG),
                  "--skeleton-only", str(tmp_path / "s_rig.txt"), "-o", str(tmp_path / "a_rig.txt"),
                  "-o", str(tmp_path / "a.glb")]
     with pytest.raises(RigcliError, match="No space left"):

@@ -30,7 +30,7 @@ def own_rig(name: str) -> Rig:
     """The model's OBJ rigged to its own skeleton; kept, as the GLB and the FBX test both need it."""
     mesh = load_mesh(RIGGED / f"{name}.obj")
     skeleton, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
-    return Rigger(skinning="prior").rig(mesh, skeleton)
+    return Rigger().rig(mesh, skeleton)
 
 
 @pytest.mark.parametrize("name", rigged_models())
@@ -77,7 +77,7 @@ def test_textured_original_keeps_its_textures(tmp_path: Path, original: str) -> 
     name = source.stem
     mesh = load_mesh(source)
     skeleton, _ = read_rignet(RIGGED / f"{name}_rig.txt")
-    rig = Rigger(skinning="prior").rig(mesh, skeleton)
+    rig = Rigger().rig(mesh, skeleton)
     output = tmp_path / f"{name}.glb"
     write_glb(output, rig)
     assert_rigcheck_passes(output, tmp_path / "report")

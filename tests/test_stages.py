@@ -17,7 +17,7 @@ from rigcli.pipeline import Rigger
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 MANNEQUIN, MANNEQUIN_RIG = EXAMPLES / "mannequin.obj", EXAMPLES / "mannequin_rig.txt"
-QUICK = ("--skeleton", MANNEQUIN_RIG, "--skinning", "prior")  # no model to load: seconds, not tens
+QUICK = ("--skeleton", MANNEQUIN_RIG)  # no model to load: seconds, not tens
 
 
 def rig(*args: str | Path) -> subprocess.CompletedProcess:
@@ -60,7 +60,7 @@ def test_on_a_terminal_rig_shows_each_stage_and_its_time(tmp_path: Path) -> None
     assert process.wait(timeout=300) == 0, shown
     os.close(main)
     text = shown.decode(errors="replace")
-    for name in ("loading", "voxels", "skinning prior", "writing"):
+    for name in ("loading", "voxels", "skinning", "writing"):
         assert name in text, text
     assert " s" in text and "rig: wrote" in text
 
@@ -80,7 +80,7 @@ def counted(monkeypatch: pytest.MonkeyPatch, module, name: str) -> list:
 def test_the_light_path_voxelizes_the_mesh_once(monkeypatch: pytest.MonkeyPatch) -> None:
     # Both the curve skeleton and the skinning prior read the solid's voxels; neither remeshes.
     grids = counted(monkeypatch, rigcli.preprocess.remesh, "truncated_distance")
-    rig = Rigger(generator="geometric", skinning="prior").rig(load_mesh(MANNEQUIN))
+    rig = Rigger(generator="geometric").rig(load_mesh(MANNEQUIN))
     assert len(grids) == 1
     assert rig.weights.shape == (len(rig.mesh.vertices), len(rig.skeleton))
 

@@ -70,7 +70,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 @rigger_options
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str, ordering: str,
-            generator: str, skinning: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
+            generator: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None, motion_path: Path | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
@@ -88,7 +88,7 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
     motion = read_bvh(motion_path) if motion_path is not None else None
     if motion is not None:
         motion_roles(motion)  # a clip that is no humanoid's fails before any file is rigged
-    settings = WorkerSettings(Rigger(ordering, skinning=skinning, generator=generator, up=up),
+    settings = WorkerSettings(Rigger(ordering, generator=generator, up=up),
                               generate=skeletons is None, motion=motion)
     start = time.perf_counter()
     try:

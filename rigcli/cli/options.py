@@ -6,11 +6,11 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.choices import GENERATORS, ORDERINGS, SKINNINGS, UPS
+from rigcli.choices import GENERATORS, ORDERINGS, UPS
 
 
 def rigger_options(command: Callable) -> Callable:
-    """Add --up, --ordering, --generator and --skinning, the settings of a `Rigger`."""
+    """Add --up, --ordering and --generator, the settings of a `Rigger`."""
     options = [
         click.option("--up", type=click.Choice(UPS), default="y", show_default=True,
                      help="The input's up axis, turned to +Y before rigging; auto: the up-axis model guesses it. "
@@ -20,9 +20,6 @@ def rigger_options(command: Callable) -> Callable:
         click.option("--generator", type=click.Choice(GENERATORS), default="learned", show_default=True,
                      help="Skeleton: the curve skeleton thinned and moved by the learned joint selector, "
                           "or the geometric curve skeleton alone (no model)."),
-        click.option("--skinning", type=click.Choice(SKINNINGS), default="diffusion", show_default=True,
-                     help="Weights: the bone heat prior, or the diffusion model's refinement of it "
-                          "(needs a trained weights/skinning.pt)."),
     ]
     for option in reversed(options):  # click lists options in the order their decorators are written
         command = option(command)

@@ -41,7 +41,7 @@ log = logging.getLogger("rigcli")
 @rigger_options
 @all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            up: str, ordering: str, seed: int, generator: str, skinning: str, max_influences: int, demo_animation: bool, naming: str,
+            up: str, ordering: str, seed: int, generator: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None, motion_path: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.
@@ -82,7 +82,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     if option and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
         log.warning("%s: only .glb, .gltf and .fbx outputs carry the clip", option)
     start = time.perf_counter()
-    rigger = Rigger(ordering, seed, skinning, generator, naming, up)
+    rigger = Rigger(ordering, seed, generator, naming, up)
     with stage_display(quiet):
         try:
             with stage("loading"):

@@ -1,4 +1,4 @@
-"""`rig-train selector|skin|up --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|up --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -17,8 +17,6 @@ from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint
 from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.select import SelectorConfig
-from rigcli.skinning.model import SkinningModelConfig
-from rigcli.skinning.train import QUERIES
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -61,33 +59,6 @@ def run_folder(default: str, keeps: str) -> Callable[[Callable], Callable]:
 @click.group(name="rig-train")
 def command() -> None:
     """Train rigcli's models with rigcli's own training code."""
-
-
-@command.command()
-@training_options(batch_size=8)
-@run_folder("runs/skinning", "the cached priors")
-@click.option("--width", default=SkinningModelConfig.width, show_default=True)
-@click.option("--max-joints", default=SkinningModelConfig.max_joints, show_default=True)
-@click.option("--points", default=SkinningModelConfig.points, show_default=True,
-              help="Context points carrying the noised weights (in training and at inference).")
-@click.option("--queries", default=QUERIES, show_default=True,
-              help="Points per sample where the clean weights are supervised.")
-@click.option("--max-samples", type=int, help="Use only the first N usable samples, in shard order.")
-@click.option("--workers", default=2, show_default=True, help="Processes computing the skinning priors.")
-def skin(data: Path, out: Path, device: str, width: int, max_joints: int, points: int, queries: int,
-         max_samples: int | None, exclude_prefix: tuple[str, ...], workers: int, init: Path | None,
-         **train_options) -> None:
-    """Train the skinning denoiser on ground-truth skeletons and weights; resumes when the run folder has a checkpoint."""
-    from rigcli.skinning.train import train_skinning
-
-    if init is not None:
-        sizes = read_checkpoint(init, "skinning")[1]
-        sizes.pop("schedule", None)  # the trainer saves the schedule it trains on
-        model_config = SkinningModelConfig(**sizes)
-    else:
-        model_config = SkinningModelConfig(width=width, max_joints=max_joints, points=points)
-    train_skinning(data, out, model_config, TrainConfig(**train_options), device, exclude=exclude_prefix,
-                   max_samples=max_samples, queries=queries, workers=workers, init=init)
 
 
 @command.command()
