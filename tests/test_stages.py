@@ -86,10 +86,10 @@ def test_the_light_path_voxelizes_the_mesh_once(monkeypatch: pytest.MonkeyPatch)
 
 
 @pytest.mark.slow
-def test_the_shipped_models_share_one_remesh_and_one_voxelization(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_shipped_model_and_the_prior_share_one_remesh_and_one_voxelization(monkeypatch: pytest.MonkeyPatch) -> None:
     grids = counted(monkeypatch, rigcli.preprocess.remesh, "truncated_distance")
     samples = counted(monkeypatch, rigcli.preprocess.sample, "sample_surface_points")
     Rigger().rig(load_mesh(MANNEQUIN))
-    # One grid for the remesh, one for the voxels; one sample for each model's count of points.
+    # One grid for the remesh, one for the voxels; one sample, the joint selector's.
     assert len(grids) == 2
-    assert len(samples) == len(set(samples)) == 2
+    assert len(samples) == 1
