@@ -1,4 +1,5 @@
-"""The shipped models: where their checkpoint files are, and reading a checkpoint back.
+"""The shipped models: where their checkpoint files are, and reading a checkpoint back, with torch
+for training or as numpy arrays for `rig` (importing torch takes longer than the rest of a rig).
 
 In a checkout they are the files of the top-level `weights/` folder. `pip install .` copies that
 folder to `<prefix>/share/rigcli/weights` (setup.cfg `data_files`), where `sys.prefix` is the
@@ -7,11 +8,16 @@ environment's prefix, or the user base for `pip install --user`.
 
 from __future__ import annotations
 
+import collections
 import os
+import pickle
 import site
 import sys
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+import numpy as np
 
 from rigcli.errors import RigcliError
 
@@ -60,3 +66,53 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
     if found != kind:
         raise RigcliError(f"{path} is a {found} checkpoint, not a {kind} one")
     return state["model"], config
+
+
+def read_arrays(path: str | os.PathLike, kind: str) -> tuple[dict[str, np.ndarray], dict]:
+    """As `read_checkpoint`, without torch: the weights as numpy arrays, read from the zip archive
+    `torch.save` writes (a pickle whose tensors point into raw little-endian storages beside it)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            pickled = next(name for name in archive.namelist() if name.endswith("/data.pkl"))
+            state = TensorUnpickler(archive, pickled[: -len("data.pkl")]).load()
+    except (OSError, zipfile.BadZipFile, StopIteration, pickle.UnpicklingError) as error:
+        raise RigcliError(f"cannot read model {path}: {error}") from error
+    config = dict(state["model_config"])
+    found = config.pop("kind")
+    if found != kind:
+        raise RigcliError(f"{path} is a {found} checkpoint, not a {kind} one")
+    return dict(state["model"]), config
+
+
+# The storages a checkpoint's tensors may use, as numpy types.
+STORAGES = {"FloatStorage": np.float32, "DoubleStorage": np.float64, "LongStorage": np.int64,
+            "IntStorage": np.int32, "BoolStorage": np.bool_}
+
+
+class TensorUnpickler(pickle.Unpickler):
+    """Unpickles a checkpoint's `data.pkl`, building each tensor as a numpy array from its storage;
+    it knows nothing else of torch, so a pickle that asks for more is refused."""
+
+    def __init__(self, archive: zipfile.ZipFile, folder: str) -> None:
+        super().__init__(archive.open(folder + "data.pkl"))
+        self.archive, self.folder = archive, folder
+
+    def find_class(self, module: str, name: str):
+        if (module, name) == ("collections", "OrderedDict"):
+            return collections.OrderedDict
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return rebuild_tensor
+        if module == "torch" and name in STORAGES:
+            return STORAGES[name]
+        raise pickle.UnpicklingError(f"a model file holds {module}.{name}, which rigcli does not read")
+
+    def persistent_load(self, key: tuple) -> np.ndarray:
+        _, dtype, storage, _, _ = key  # ("storage", type, key, location, element count)
+        return np.frombuffer(self.archive.read(f"{self.folder}data/{storage}"), np.dtype(dtype).newbyteorder("<"))
+
+
+def rebuild_tensor(storage: np.ndarray, offset: int, size: tuple, stride: tuple, *_) -> np.ndarray:
+    """A tensor's elements from its storage: `size` and `stride` count elements from `offset`."""
+    strides = tuple(step * storage.itemsize for step in stride)
+    return np.lib.stride_tricks.as_strided(storage[offset:], size, strides).astype(storage.dtype.newbyteorder("="))
+

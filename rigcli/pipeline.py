@@ -23,7 +23,7 @@ from rigcli.stages import stage
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
-    from rigcli.skeleton.select import JointSelector
+    from rigcli.skeleton.select import Selector
 
 log = logging.getLogger("rigcli")
 
@@ -108,7 +108,7 @@ class Rigger:
             return ordered(learned_skeleton(mesh, selector, self.seed, points, solid), self.ordering)
 
     @cached_property
-    def joint_selector(self) -> JointSelector:
+    def joint_selector(self) -> Selector:
         path = self.selector_checkpoint or selector_path()
         if not path.is_file():
             raise ModelMissing(

@@ -16,7 +16,8 @@ from torch.utils._pytree import tree_flatten, tree_map_only
 
 from rigcli.rig import Skeleton
 from rigcli.skeleton import train_selector
-from rigcli.skeleton.select import JointSelector, SelectorConfig
+from rigcli.skeleton.select import SelectorConfig
+from rigcli.skeleton.selector_net import JointSelector
 
 # The device the model reports: tensors said to go there stay on the CPU, tagged.
 ELSEWHERE = torch.device("meta")

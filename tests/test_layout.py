@@ -18,3 +18,12 @@ def test_inference_imports_no_training_or_evaluation_code() -> None:
     assert "rigcli.skeleton.generate" in loaded
     unwanted = [m for m in loaded if "train" in m.rsplit(".", 1)[-1] or m.startswith(("rigcli.eval", "rigcli.data"))]
     assert unwanted == []
+
+
+def test_rigging_imports_no_torch() -> None:
+    # Importing torch takes seconds, longer than a rig: the shipped selector runs in numpy.
+    imports = "; ".join(f"import {module}" for module in INFERENCE)
+    check = "import sys; print('torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", f"{imports}; {check}"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False"]

@@ -18,8 +18,9 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.postprocess import prune
-from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, keep_mask,
-                                   load_selector, select_joints)
+from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_patches, keep_mask, load_selector,
+                                   select_joints)
+from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
 
@@ -74,9 +75,24 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
         loss.backward()
         optimizer.step()
     assert loss.item() < 0.05
-    chosen = select_joints(model.eval(), curve, cloud)
+    chosen = select_joints(Selector(config, arrays(model)), curve, cloud)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
+
+
+def arrays(model: torch.nn.Module) -> dict[str, np.ndarray]:
+    return {name: tensor.detach().numpy() for name, tensor in model.state_dict().items()}
+
+
+@requires_shared
+@pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
+def test_rig_runs_the_shipped_selector_in_numpy_as_torch_runs_it() -> None:
+    mesh = load_mesh(RIGGED / "quaternius_Spider.obj")  # 91 curve joints, every kind of branch
+    numpy_model, torch_model = load_selector(selector_path()), load_joint_selector(selector_path())
+    cloud, curve, _ = selector_inputs(mesh, numpy_model.config.points)
+    inputs = (curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud))
+    for ours, theirs in zip(numpy_model.predict(*inputs), predict(torch_model, *inputs)):
+        np.testing.assert_allclose(ours, theirs, atol=1e-5)
 
 
 def test_at_least_the_two_likeliest_joints_are_kept() -> None:
@@ -94,7 +110,7 @@ def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_p
     assert result.exit_code == 0, result.output
     shipped = load_selector(tmp_path / "selector.pt")
     assert shipped.config.threshold == 0.05
-    assert all(torch.equal(a, b) for a, b in zip(shipped.state_dict().values(), model.state_dict().values()))
+    assert all(np.array_equal(shipped.weights[name], weights) for name, weights in arrays(model).items())
     assert "optimizer" not in torch.load(tmp_path / "selector.pt", weights_only=True)
 
     torch.save({"model": {}, "model_config": {"kind": "skinning"}, "step": 1}, run)

@@ -10,12 +10,12 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import JointSelector, select_joints
+from rigcli.skeleton.select import Selector, select_joints
 
 
 def learned_skeleton(
     mesh: Mesh,
-    selector: JointSelector,
+    selector: Selector,
     seed: int = 0,
     points: tuple[np.ndarray, UnitCube] | None = None,
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,

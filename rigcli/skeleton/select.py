@@ -16,13 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse
-import torch
-import torch.nn as nn
+import scipy.special
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from rigcli.layers import Block, fourier_features, fourier_frequencies
-from rigcli.models import ModelConfig, read_checkpoint
+from rigcli.models import ModelConfig, read_arrays
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import prune
 
@@ -45,36 +43,6 @@ class SelectorConfig(ModelConfig):
     frequencies: int = 8
     reach: float = 0.0625
     threshold: float = 0.05
-
-
-class JointSelector(nn.Module):
-    """Logits `(B,J)` that each joint of a curve skeleton is one an artist keeps, and the moves
-    `(B,J,3)` that take it to where the artist's joint is."""
-
-    def __init__(self, config: SelectorConfig) -> None:
-        super().__init__()
-        self.config = config
-        self.register_buffer("frequencies", fourier_frequencies(config.frequencies), persistent=False)
-        self.embed = nn.Linear(3 + 6 * config.frequencies + FEATURES, config.width)
-        # PointNet-style: each patch point embedded alone, the patch summed up by the maximum.
-        self.patch = nn.Sequential(nn.Linear(6, config.width // 2), nn.GELU(),
-                                   nn.Linear(config.width // 2, config.width))
-        self.blocks = nn.ModuleList(Block(config.width, config.heads) for _ in range(config.layers))
-        self.head = nn.Sequential(nn.LayerNorm(config.width), nn.Linear(config.width, 4))
-
-    def forward(self, positions: torch.Tensor, patches: torch.Tensor, features: torch.Tensor,
-                mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """`positions` `(B,J,3)` about the cloud's centroid, `patches` `(B,J,6*PATCH)` around each
-        joint (`joint_patches`), `features` `(B,J,FEATURES)`, `mask` `(B,J)` False for padding."""
-        reach = self.config.reach
-        patches = patches.unflatten(-1, (-1, 6))
-        patches = torch.cat([patches[..., :3] / reach, patches[..., 3:]], dim=-1)
-        x = self.embed(torch.cat([positions, fourier_features(positions, self.frequencies), features], dim=-1))
-        x = x + self.patch(patches).amax(dim=2)
-        for block in self.blocks:
-            x = block(x, mask=mask)
-        out = self.head(x)
-        return out[..., 0], reach * torch.tanh(out[..., 1:])
 
 
 def joint_features(curve: Skeleton, cloud: np.ndarray) -> np.ndarray:
@@ -117,29 +85,6 @@ def joint_patches(joints: np.ndarray, cloud: np.ndarray) -> np.ndarray:
     return patches.reshape(len(joints), -1).astype(np.float32)
 
 
-def pad(arrays: list[list[np.ndarray]]) -> tuple[torch.Tensor, ...]:
-    """`(*arrays (B,J,C), mask (B,J))`: each list of per-curve arrays `(J,C)` (positions about the
-    cloud's centroid, `joint_patches`, `joint_features`, ...) padded to the longest curve."""
-    sizes = [len(array) for array in arrays[0]]
-    batches = [torch.zeros(len(sizes), max(sizes), rows[0].shape[1]) for rows in arrays]
-    mask = torch.zeros(len(sizes), max(sizes), dtype=torch.bool)
-    for row, size in enumerate(sizes):
-        for batch, rows in zip(batches, arrays):
-            batch[row, :size] = torch.as_tensor(rows[row], dtype=torch.float32)
-        mask[row, :size] = True
-    return *batches, mask
-
-
-@torch.no_grad()
-def predict(model: JointSelector, positions: np.ndarray, patches: np.ndarray,
-            features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`(J,)` how likely the model thinks each joint of one curve is to be kept, and `(J,3)` how it
-    would move each, from the joints' positions about the cloud's centroid, patches and features."""
-    device = next(model.parameters()).device
-    logits, moves = model(*(t.to(device) for t in pad([[positions], [patches], [features]])))
-    return torch.sigmoid(logits)[0].cpu().numpy(), moves[0].double().cpu().numpy()
-
-
 def keep_mask(probabilities: np.ndarray, threshold: float) -> np.ndarray:
     """`(J,)` True for the joints whose keep probability is above `threshold`, and at least the two
     likeliest: a blob's one kept joint would leave no bone to skin it with."""
@@ -155,19 +100,67 @@ def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray,
     return prune(Skeleton(curve.joints + moves, curve.parents, curve.names), keep_mask(probabilities, threshold))
 
 
-def select_joints(model: JointSelector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
+def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
     """The curve skeleton as the model keeps and moves it. A cloud `(N,6)` with more points than the
     model was trained on is subsampled to that many."""
     if len(cloud) > model.config.points:
         cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
     positions = curve.joints - cloud[:, :3].mean(axis=0)
-    probabilities, moves = predict(model, positions, joint_patches(curve.joints, cloud), joint_features(curve, cloud))
+    probabilities, moves = model.predict(positions, joint_patches(curve.joints, cloud), joint_features(curve, cloud))
     return move_and_keep(curve, probabilities, moves, model.config.threshold)
 
 
-def load_selector(path: str | os.PathLike) -> JointSelector:
-    """The selector of a checkpoint (config inside; optimizer state ignored)."""
-    weights, config = read_checkpoint(path, "selector")
-    model = JointSelector(SelectorConfig(**config))
-    model.load_state_dict(weights)
-    return model.eval()
+class Selector:
+    """The trained selector as `rig` runs it: `JointSelector`'s forward pass (selector_net.py) in
+    numpy over its weights, so that rigging never imports torch."""
+
+    def __init__(self, config: SelectorConfig, weights: dict[str, np.ndarray]) -> None:
+        self.config, self.weights = config, weights
+        self.frequencies = np.pi * 2.0 ** np.arange(config.frequencies)
+
+    def predict(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it, from
+        the joints' positions about the cloud's centroid, `joint_patches` and `joint_features`."""
+        reach = self.config.reach
+        patches = patches.reshape(len(patches), -1, 6).astype(np.float32)
+        patches = np.concatenate([patches[..., :3] / reach, patches[..., 3:]], axis=-1)
+        angles = (positions[..., None] * self.frequencies).reshape(len(positions), -1)
+        x = self.linear("embed", np.concatenate([positions, np.sin(angles), np.cos(angles), features], axis=-1))
+        x = x + self.linear("patch.2", gelu(self.linear("patch.0", patches))).max(axis=1)
+        for layer in range(self.config.layers):
+            x = self.block(f"blocks.{layer}", x)
+        out = self.linear("head.1", self.layer_norm("head.0", x))
+        return 1 / (1 + np.exp(-out[:, 0].astype(np.float64))), reach * np.tanh(out[:, 1:].astype(np.float64))
+
+    def block(self, name: str, x: np.ndarray) -> np.ndarray:
+        """A pre-LayerNorm block (rigcli.layers.Block): self-attention, then the MLP, each a residual."""
+        heads = self.config.heads
+        normed = self.layer_norm(f"{name}.norm_attention", x)
+        query = self.linear(f"{name}.attention.query", normed)
+        key, value = np.split(self.linear(f"{name}.attention.key_value", normed), 2, axis=-1)
+        query, key, value = (t.reshape(len(x), heads, -1).transpose(1, 0, 2) for t in (query, key, value))
+        scores = query @ key.transpose(0, 2, 1) / np.sqrt(query.shape[-1])
+        scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
+        mixed = (scores / scores.sum(axis=-1, keepdims=True)) @ value
+        x = x + self.linear(f"{name}.attention.out", mixed.transpose(1, 0, 2).reshape(len(x), -1))
+        hidden = gelu(self.linear(f"{name}.mlp.0", self.layer_norm(f"{name}.norm_mlp", x)))
+        return x + self.linear(f"{name}.mlp.2", hidden)
+
+    def linear(self, name: str, x: np.ndarray) -> np.ndarray:
+        return x.astype(np.float32) @ self.weights[f"{name}.weight"].T + self.weights[f"{name}.bias"]
+
+    def layer_norm(self, name: str, x: np.ndarray) -> np.ndarray:
+        centred = x - x.mean(axis=-1, keepdims=True)
+        normed = centred / np.sqrt((centred**2).mean(axis=-1, keepdims=True) + 1e-5)
+        return normed * self.weights[f"{name}.weight"] + self.weights[f"{name}.bias"]
+
+
+def gelu(x: np.ndarray) -> np.ndarray:
+    """GELU, exactly as torch's default (by the error function)."""
+    return 0.5 * x * (1 + scipy.special.erf(x / np.sqrt(2))).astype(x.dtype)
+
+
+def load_selector(path: str | os.PathLike) -> Selector:
+    """The selector of a checkpoint, as numpy (config inside; optimizer state ignored)."""
+    weights, config = read_arrays(path, "selector")
+    return Selector(SelectorConfig(**config), weights)

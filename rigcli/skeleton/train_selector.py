@@ -25,8 +25,8 @@ from rigcli.eval.skeleton import chamfer
 from rigcli.rig import Skeleton, default_names
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import (JointSelector, SelectorConfig, joint_features, joint_patches, move_and_keep,
-                                   pad, predict)
+from rigcli.skeleton.select import SelectorConfig, joint_features, joint_patches, move_and_keep
+from rigcli.skeleton.selector_net import JointSelector, pad, predict
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
