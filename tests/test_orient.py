@@ -13,9 +13,10 @@ import trimesh
 from conftest import RIGGED, requires_shared, rigged_models
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import up_path
-from rigcli.preprocess.orient import UP_AXES, up_turn
-from rigcli.preprocess.up_scorer import detect_up, load_up_scorer
+from rigcli.models import read_checkpoint, up_path
+from rigcli.preprocess.orient import UP_AXES, surface_sample, up_turn
+from rigcli.preprocess.up_scorer import UpScorerConfig, detect_up, load_up_scorer, up_probabilities
+from rigcli.preprocess.up_scorer_net import UpScorerNet, net_probabilities
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -34,6 +35,18 @@ def test_a_turn_and_its_inverse_give_the_same_vertices_back_in_order() -> None:
     for axis in UP_AXES:
         back = mesh.rotated(up_turn(axis).T).rotated(up_turn(axis))
         assert np.array_equal(back.vertices, mesh.vertices) and np.array_equal(back.faces, mesh.faces)
+
+
+@requires_shared
+@pytest.mark.skipif(not up_path().is_file(), reason="no up-axis model is installed")
+def test_rig_runs_the_shipped_up_scorer_in_numpy_as_torch_runs_it() -> None:
+    mesh = load_mesh(RIGGED / "khronos_Fox.obj")
+    cloud = surface_sample(mesh.vertices, mesh.faces)
+    weights, config = read_checkpoint(up_path(), "up")
+    net = UpScorerNet(UpScorerConfig(**config))
+    net.load_state_dict(weights)
+    np.testing.assert_allclose(up_probabilities(load_up_scorer(up_path()), cloud), net_probabilities(net.eval(), cloud),
+                               atol=1e-5)
 
 
 @requires_shared

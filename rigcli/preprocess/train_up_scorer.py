@@ -19,7 +19,8 @@ from rigcli.data.dataset import is_held_out
 from rigcli.data.synth.draft import finish
 from rigcli.data.synth.generate import FAMILIES
 from rigcli.preprocess.orient import POINTS, UP_AXES, candidate_views, surface_sample, up_turn
-from rigcli.preprocess.up_scorer import UpScorer, UpScorerConfig, model_config, up_probabilities
+from rigcli.preprocess.up_scorer import UpScorerConfig, model_config
+from rigcli.preprocess.up_scorer_net import UpScorerNet, net_probabilities
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -68,13 +69,13 @@ def batches(clouds: list[np.ndarray]):
     return batch
 
 
-def accuracy(model: UpScorer, clouds: list[np.ndarray]) -> float:
+def accuracy(model: UpScorerNet, clouds: list[np.ndarray]) -> float:
     """Share of held-out clouds, each laid on every axis in turn, whose up axis the model finds."""
     rng = np.random.default_rng(0)
     right = total = 0
     for cloud in clouds:
         for up in range(len(UP_AXES)):
-            right += int(up_probabilities(model, laid(cloud, up, rng)).argmax()) == up
+            right += int(net_probabilities(model, laid(cloud, up, rng)).argmax()) == up
             total += 1
     return right / total
 
@@ -88,7 +89,7 @@ def train_up_scorer(folder: Path, out: Path, config: TrainConfig, scorer: UpScor
     kept = [clouds[name] for name in clouds if name not in held]
     log.info("%d upright examples to train on, %d held out", len(kept), len(held))
     torch.manual_seed(config.seed)
-    model = UpScorer(scorer)
+    model = UpScorerNet(scorer)
     held_clouds = [clouds[name][:POINTS] for name in held]  # stored points are in random order
     return train(model, model_config(scorer), batches(kept),
                  lambda m: {"accuracy": accuracy(m, held_clouds)}, config, out, device, init=init)

@@ -10,11 +10,9 @@ import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
-import torch.nn.functional as F
-from torch import nn
 
-from rigcli.models import read_checkpoint
+from rigcli.models import read_arrays
+from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.preprocess.orient import TWISTS, UP_AXES, candidate_views, surface_sample
 
 
@@ -24,43 +22,34 @@ class UpScorerConfig:
     threshold: float = 0.5  # below this confidence the file's own convention (Y up) is kept
 
 
-class UpScorer(nn.Module):
-    """PointNet: a shared MLP per point, the maximum over points, and an MLP to one uprightness logit."""
+class UpScorer:
+    """The trained scorer as `rig` runs it: `UpScorerNet`'s forward pass (up_scorer_net.py) in numpy
+    over its weights, so that `--up auto` never imports torch."""
 
-    def __init__(self, config: UpScorerConfig) -> None:
-        super().__init__()
-        self.config = config
-        width = config.width
-        self.points = nn.Sequential(nn.Linear(6, width // 2), nn.GELU(), nn.Linear(width // 2, width), nn.GELU(),
-                                    nn.Linear(width, 2 * width))
-        self.head = nn.Sequential(nn.Linear(2 * width, width), nn.GELU(), nn.Linear(width, 1))
+    def __init__(self, config: UpScorerConfig, weights: Weights) -> None:
+        self.config, self.weights = config, weights
 
-    def scores(self, views: torch.Tensor) -> torch.Tensor:
+    def scores(self, views: np.ndarray) -> np.ndarray:
         """Uprightness logits `(...)` of views `(..., N, 6)`."""
-        return self.head(self.points(views).amax(dim=-2)).squeeze(-1)
-
-    def forward(self, views: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
-        """Cross-entropy of the candidate views `(B, 6, N, 6)` against the index of the upright one `(B,)`."""
-        return F.cross_entropy(self.scores(views), up)
+        w = self.weights
+        points = linear(w, "points.4", gelu(linear(w, "points.2", gelu(linear(w, "points.0", views)))))
+        return linear(w, "head.2", gelu(linear(w, "head.0", points.max(axis=-2))))[..., 0]
 
 
 def load_up_scorer(path: str | os.PathLike) -> UpScorer:
-    weights, config = read_checkpoint(path, "up")
-    model = UpScorer(UpScorerConfig(**config))
-    model.load_state_dict(weights)
-    return model.eval()
+    weights, config = read_arrays(path, "up")
+    return UpScorer(UpScorerConfig(**config), weights)
 
 
 def model_config(config: UpScorerConfig) -> dict:
     return {"kind": "up", **asdict(config)}
 
 
-@torch.no_grad()
 def up_probabilities(model: UpScorer, cloud: np.ndarray) -> np.ndarray:
     """`(6,)`: how likely each of `UP_AXES` is to be the up axis of the points with normals `cloud`."""
-    device = next(model.parameters()).device
-    views = torch.from_numpy(candidate_views(cloud, TWISTS)).to(device)
-    return torch.softmax(model.scores(views).mean(dim=-1), dim=-1).cpu().numpy()
+    scores = model.scores(candidate_views(cloud, TWISTS)).mean(axis=-1).astype(np.float64)
+    scores = np.exp(scores - scores.max())
+    return scores / scores.sum()
 
 
 def detect_up(model: UpScorer, vertices: np.ndarray, faces: np.ndarray, seed: int = 0) -> tuple[str, float]:

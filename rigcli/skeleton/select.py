@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse
-import scipy.special
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from rigcli.models import ModelConfig, read_arrays
+from rigcli.numpy_layers import Weights, block, gelu, layer_norm, linear
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import prune
 
@@ -114,50 +114,23 @@ class Selector:
     """The trained selector as `rig` runs it: `JointSelector`'s forward pass (selector_net.py) in
     numpy over its weights, so that rigging never imports torch."""
 
-    def __init__(self, config: SelectorConfig, weights: dict[str, np.ndarray]) -> None:
+    def __init__(self, config: SelectorConfig, weights: Weights) -> None:
         self.config, self.weights = config, weights
         self.frequencies = np.pi * 2.0 ** np.arange(config.frequencies)
 
     def predict(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it, from
         the joints' positions about the cloud's centroid, `joint_patches` and `joint_features`."""
-        reach = self.config.reach
+        weights, reach = self.weights, self.config.reach
         patches = patches.reshape(len(patches), -1, 6).astype(np.float32)
         patches = np.concatenate([patches[..., :3] / reach, patches[..., 3:]], axis=-1)
         angles = (positions[..., None] * self.frequencies).reshape(len(positions), -1)
-        x = self.linear("embed", np.concatenate([positions, np.sin(angles), np.cos(angles), features], axis=-1))
-        x = x + self.linear("patch.2", gelu(self.linear("patch.0", patches))).max(axis=1)
+        x = linear(weights, "embed", np.concatenate([positions, np.sin(angles), np.cos(angles), features], axis=-1))
+        x = x + linear(weights, "patch.2", gelu(linear(weights, "patch.0", patches))).max(axis=1)
         for layer in range(self.config.layers):
-            x = self.block(f"blocks.{layer}", x)
-        out = self.linear("head.1", self.layer_norm("head.0", x))
-        return 1 / (1 + np.exp(-out[:, 0].astype(np.float64))), reach * np.tanh(out[:, 1:].astype(np.float64))
-
-    def block(self, name: str, x: np.ndarray) -> np.ndarray:
-        """A pre-LayerNorm block (rigcli.layers.Block): self-attention, then the MLP, each a residual."""
-        heads = self.config.heads
-        normed = self.layer_norm(f"{name}.norm_attention", x)
-        query = self.linear(f"{name}.attention.query", normed)
-        key, value = np.split(self.linear(f"{name}.attention.key_value", normed), 2, axis=-1)
-        query, key, value = (t.reshape(len(x), heads, -1).transpose(1, 0, 2) for t in (query, key, value))
-        scores = query @ key.transpose(0, 2, 1) / np.sqrt(query.shape[-1])
-        scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
-        mixed = (scores / scores.sum(axis=-1, keepdims=True)) @ value
-        x = x + self.linear(f"{name}.attention.out", mixed.transpose(1, 0, 2).reshape(len(x), -1))
-        hidden = gelu(self.linear(f"{name}.mlp.0", self.layer_norm(f"{name}.norm_mlp", x)))
-        return x + self.linear(f"{name}.mlp.2", hidden)
-
-    def linear(self, name: str, x: np.ndarray) -> np.ndarray:
-        return x.astype(np.float32) @ self.weights[f"{name}.weight"].T + self.weights[f"{name}.bias"]
-
-    def layer_norm(self, name: str, x: np.ndarray) -> np.ndarray:
-        centred = x - x.mean(axis=-1, keepdims=True)
-        normed = centred / np.sqrt((centred**2).mean(axis=-1, keepdims=True) + 1e-5)
-        return normed * self.weights[f"{name}.weight"] + self.weights[f"{name}.bias"]
-
-
-def gelu(x: np.ndarray) -> np.ndarray:
-    """GELU, exactly as torch's default (by the error function)."""
-    return 0.5 * x * (1 + scipy.special.erf(x / np.sqrt(2))).astype(x.dtype)
+            x = block(weights, f"blocks.{layer}", x, self.config.heads)
+        out = linear(weights, "head.1", layer_norm(weights, "head.0", x)).astype(np.float64)
+        return 1 / (1 + np.exp(-out[:, 0])), reach * np.tanh(out[:, 1:])
 
 
 def load_selector(path: str | os.PathLike) -> Selector:

@@ -1,0 +1,41 @@
+"""The shipped models' layers in numpy: `rig` runs their forward passes over the weights of a
+checkpoint (rigcli.models.read_arrays) without importing torch, which takes longer than a rig.
+Each matches its torch counterpart (rigcli.layers, torch.nn) to float32 precision."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.special
+
+Weights = dict[str, np.ndarray]
+
+
+def linear(weights: Weights, name: str, x: np.ndarray) -> np.ndarray:
+    """`nn.Linear` `name` of the state dict `weights`, applied to `x` `(..., in)`."""
+    return x.astype(np.float32) @ weights[f"{name}.weight"].T + weights[f"{name}.bias"]
+
+
+def layer_norm(weights: Weights, name: str, x: np.ndarray) -> np.ndarray:
+    """`nn.LayerNorm` `name` over the last axis."""
+    centred = x - x.mean(axis=-1, keepdims=True)
+    normed = centred / np.sqrt((centred**2).mean(axis=-1, keepdims=True) + 1e-5)
+    return normed * weights[f"{name}.weight"] + weights[f"{name}.bias"]
+
+
+def gelu(x: np.ndarray) -> np.ndarray:
+    """GELU, exactly as torch's default (by the error function)."""
+    return 0.5 * x * (1 + scipy.special.erf(x / np.sqrt(2))).astype(x.dtype)
+
+
+def block(weights: Weights, name: str, x: np.ndarray, heads: int) -> np.ndarray:
+    """`rigcli.layers.Block` `name` on one sequence `(L, width)`: self-attention, then the MLP, each
+    a residual after its LayerNorm."""
+    normed = layer_norm(weights, f"{name}.norm_attention", x)
+    query = linear(weights, f"{name}.attention.query", normed)
+    key, value = np.split(linear(weights, f"{name}.attention.key_value", normed), 2, axis=-1)
+    query, key, value = (t.reshape(len(x), heads, -1).transpose(1, 0, 2) for t in (query, key, value))
+    scores = query @ key.transpose(0, 2, 1) / np.sqrt(query.shape[-1])
+    scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
+    mixed = (scores / scores.sum(axis=-1, keepdims=True)) @ value
+    x = x + linear(weights, f"{name}.attention.out", mixed.transpose(1, 0, 2).reshape(len(x), -1))
+    return x + linear(weights, f"{name}.mlp.2", gelu(linear(weights, f"{name}.mlp.0", layer_norm(weights, f"{name}.norm_mlp", x))))
