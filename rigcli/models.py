@@ -56,16 +56,11 @@ def up_path() -> Path:
 
 
 def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
-    """A checkpoint's model weights and the model config it was trained with, less its `kind`,
-    which must be `kind` (a skinning file given for a skeleton model is the user's to fix)."""
-    import torch  # on use: rigging to a given skeleton with the prior's weights never loads torch
+    """A checkpoint's model weights as torch tensors, to train on, and the model config it was
+    trained with (see `model_of`)."""
+    import torch  # on use: only training reads checkpoints with torch
 
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    config = dict(state["model_config"])
-    found = config.pop("kind")
-    if found != kind:
-        raise RigcliError(f"{path} is a {found} checkpoint, not a {kind} one")
-    return state["model"], config
+    return model_of(torch.load(path, map_location="cpu", weights_only=True), path, kind)
 
 
 def read_arrays(path: str | os.PathLike, kind: str) -> tuple[dict[str, np.ndarray], dict]:
@@ -77,11 +72,18 @@ def read_arrays(path: str | os.PathLike, kind: str) -> tuple[dict[str, np.ndarra
             state = TensorUnpickler(archive, pickled[: -len("data.pkl")]).load()
     except (OSError, zipfile.BadZipFile, StopIteration, pickle.UnpicklingError) as error:
         raise RigcliError(f"cannot read model {path}: {error}") from error
+    weights, config = model_of(state, path, kind)
+    return dict(weights), config
+
+
+def model_of(state: dict, path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
+    """A checkpoint's weights and its model config less its `kind`, which must be `kind` (a skinning
+    file given for a skeleton model is the user's to fix)."""
     config = dict(state["model_config"])
     found = config.pop("kind")
     if found != kind:
         raise RigcliError(f"{path} is a {found} checkpoint, not a {kind} one")
-    return dict(state["model"]), config
+    return state["model"], config
 
 
 # The storages a checkpoint's tensors may use, as numpy types.

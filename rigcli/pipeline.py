@@ -99,7 +99,7 @@ class Rigger:
         if self.generator == "geometric":
             with stage("skeleton"):
                 return ordered(geometric_skeleton(mesh.vertices, mesh.faces, solid=solid), self.ordering)
-        # Imported here: torch takes a second to load, and rigging to a given skeleton never needs it.
+        # Imported here: rigging to a given skeleton, or to the curve skeleton, never needs the selector.
         from rigcli.skeleton.generate import learned_skeleton
 
         selector = self.joint_selector

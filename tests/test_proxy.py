@@ -12,7 +12,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import Rigger
 from rigcli.preprocess import proxy
-from rigcli.skinning.parts import weld
+from rigcli.skinning.parts import connected_parts, weld
 
 
 def artist_rig(name: str):
@@ -62,8 +62,8 @@ def test_a_flat_subdivided_mesh_decimates_to_its_budget_on_its_surface_and_parts
     # The subdivision's vertices are dense enough to stand for its surface.
     assert cKDTree(vertices).query(proxy_vertices)[0].max() < 0.01 * size
     welded, vertex_of = weld(vertices)
-    parts = len(np.unique(proxy.vertex_parts(len(welded), vertex_of[faces])))
-    assert len(np.unique(proxy.vertex_parts(len(proxy_vertices), proxy_faces))) <= parts
+    parts = len(np.unique(connected_parts(vertex_of[faces], len(welded))))
+    assert len(np.unique(connected_parts(proxy_faces, len(proxy_vertices)))) <= parts
 
 
 def rigged_on_a_proxy(monkeypatch):
@@ -107,7 +107,7 @@ def test_a_vertex_takes_its_weights_from_its_own_part_not_the_one_beside_it():
     vertices = np.concatenate([mesh.vertices, garment])
     faces = np.concatenate([mesh.faces, mesh.faces + len(mesh.vertices)])
     proxy_vertices, proxy_faces = proxy.decimate(vertices, faces, 1000)
-    part = proxy.vertex_parts(len(proxy_vertices), proxy_faces)
+    part = connected_parts(proxy_faces, len(proxy_vertices))
     outer = np.bincount(part, np.linalg.norm(proxy_vertices - centre, axis=1)) / np.bincount(part)
     proxy_weights = np.eye(2)[(part == np.argmax(outer)).astype(int)]
     carried = proxy.carry_weights(proxy_vertices, proxy_faces, proxy_weights, vertices, faces)

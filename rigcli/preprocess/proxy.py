@@ -13,10 +13,9 @@ import numpy as np
 import scipy.sparse
 import scipy.spatial
 import trimesh
-from scipy.sparse.csgraph import connected_components
 
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.skinning.parts import weld
+from rigcli.skinning.parts import connected_parts, weld
 
 # Meshes with more faces than this are rigged on a proxy of this many: more than any mesh the models
 # were trained and tuned on has, so those are rigged as they were.
@@ -88,18 +87,11 @@ def matched_parts(
     """The connected part of the mesh each of `points` lies on `(V,)`, and the one each proxy
     triangle comes from `(F,)`: the part most of its proxy part's vertices lie nearest to."""
     welded, vertex_of = weld(points)
-    part_of = vertex_parts(len(welded), vertex_of[np.asarray(faces, np.int64)])[vertex_of]
-    proxy_parts = vertex_parts(len(proxy_points), proxy_faces)
+    part_of = connected_parts(vertex_of[np.asarray(faces, np.int64)], len(welded))[vertex_of]
+    proxy_parts = connected_parts(proxy_faces, len(proxy_points))
     nearest = part_of[scipy.spatial.cKDTree(points).query(proxy_points)[1]]
     votes = scipy.sparse.coo_matrix((np.ones(len(nearest)), (proxy_parts, nearest))).tocsr()
     return part_of, np.asarray(votes.argmax(axis=1)).ravel()[proxy_parts[proxy_faces[:, 0]]]
-
-
-def vertex_parts(count: int, faces: np.ndarray) -> np.ndarray:
-    """`(count,)` the connected component of each vertex of `faces`."""
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
-    graph = scipy.sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(count, count))
-    return connected_components(graph, directed=False)[1]
 
 
 def closest_triangles(

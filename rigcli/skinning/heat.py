@@ -13,12 +13,11 @@ import numpy as np
 import robust_laplacian
 import scipy.sparse
 import scipy.sparse.linalg
-from scipy.sparse.csgraph import connected_components
 
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton
-from rigcli.skinning.parts import weld
+from rigcli.skinning.parts import connected_parts, weld
 
 # Voxels across the longest side of the solid the visibility test walks through.
 RESOLUTION = 64
@@ -70,7 +69,7 @@ def skinning_prior(
     laplacian, mass = robust_laplacian.mesh_laplacian(welded, corners)
     mass = mass.diagonal()
     # A vertex in no triangle, or on a part where no vertex sees a bone, holds to its nearest bones.
-    part = parts(corners, len(welded))
+    part = connected_parts(corners, len(welded))
     blind = (mass <= 0) | (np.bincount(part, sources.any(axis=1)) == 0)[part]
     sources[blind] = nearest[blind]
     shared = sources.sum(axis=1)
@@ -140,10 +139,3 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     for corner in range(3):
         np.add.at(summed, faces[:, corner], normals)
     return summed / np.maximum(np.linalg.norm(summed, axis=1, keepdims=True), 1e-30)
-
-
-def parts(faces: np.ndarray, count: int) -> np.ndarray:
-    """`(count,)` the connected part of each vertex, vertices joined by the faces' edges."""
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
-    graph = scipy.sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(count, count))
-    return connected_components(graph, directed=False)[1]
