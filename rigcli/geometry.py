@@ -17,6 +17,12 @@ from rigcli.rig import Skeleton
 NEIGHBOURS = np.array([offset for offset in itertools.product((-1, 0, 1), repeat=3) if offset > (0, 0, 0)])
 
 
+def unit(vectors: np.ndarray) -> np.ndarray:
+    """`vectors` `(..., 3)` scaled to length 1 along their last axis."""
+    vectors = np.asarray(vectors, np.float64)
+    return vectors / np.linalg.norm(vectors, axis=-1, keepdims=True)
+
+
 def chamfer(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric Chamfer distance between point sets `(N,3)` and `(M,3)`."""
     forward = cKDTree(b).query(a)[0].mean()

@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
+from rigcli.geometry import unit
 from rigcli.io.bvh import Motion, forward_kinematics
 from rigcli.rig import Skeleton
 from rigcli.skeleton.names import SIDES, humanoid_roles, spine_roles
@@ -224,10 +225,6 @@ def rest_corrections(
                 above = int(skeleton.parents[above])
             corrections[joint] = corrections[above] if above >= 0 else np.eye(3)
     return corrections
-
-
-def unit(vectors: np.ndarray) -> np.ndarray:
-    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
 
 
 def flatness(directions: np.ndarray) -> float:

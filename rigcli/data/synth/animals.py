@@ -16,16 +16,12 @@ from scipy.spatial.transform import Rotation
 
 from rigcli.data.synth.body import Capsule, Ellipsoid, Shape, FlatEllipsoid
 from rigcli.data.synth.draft import Draft, SkeletonBuilder
+from rigcli.geometry import unit
 
 SIDES = (("left", 1.0), ("right", -1.0))  # a model facing +Z has its left side at +X
 RIGHT = np.array([1.0, 0.0, 0.0])  # the side axis, towards the model's left
 UP = np.array([0.0, 1.0, 0.0])
 FORWARD = np.array([0.0, 0.0, 1.0])
-
-
-def unit(vector: np.ndarray) -> np.ndarray:
-    vector = np.asarray(vector, np.float64)
-    return vector / np.linalg.norm(vector)
 
 
 def mirror(points: np.ndarray, sign: float) -> np.ndarray:

@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from rigcli.data.synth.body import Box, Capsule, Disc, Ellipsoid, Shape
 from rigcli.data.synth.draft import Draft, SkeletonBuilder
+from rigcli.geometry import unit
 
 X, Y, Z = np.eye(3)
 MIRROR = np.diag([-1.0, 1.0, 1.0])  # the left side (+X) onto the right
@@ -158,10 +159,6 @@ def transformed(shape: Shape, matrix: np.ndarray, pivot: np.ndarray, joint: int 
 def thick(body: Body, radii: np.ndarray) -> np.ndarray:
     """`radii` raised to what the mesher can resolve."""
     return np.maximum(radii, THINNEST * body.trunk)
-
-
-def unit(vector: np.ndarray) -> np.ndarray:
-    return vector / np.linalg.norm(vector)
 
 
 def orthogonal(vector: np.ndarray, axis: np.ndarray) -> np.ndarray:

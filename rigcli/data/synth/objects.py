@@ -14,6 +14,7 @@ import numpy as np
 
 from rigcli.data.synth.body import Box, Capsule, Disc, Ellipsoid, Shape
 from rigcli.data.synth.draft import Draft, SkeletonBuilder
+from rigcli.geometry import unit
 
 UP = np.array([0.0, 1.0, 0.0])
 ACROSS = np.array([1.0, 0.0, 0.0])  # the model's left; things that open toward +Z hinge about it
@@ -24,10 +25,6 @@ FORWARD = np.array([0.0, 0.0, 1.0])
 RIGID = 0.05
 
 Generators = dict[str, tuple[Callable[[np.random.Generator], Draft], float]]
-
-
-def unit(vector: np.ndarray) -> np.ndarray:
-    return vector / np.linalg.norm(vector)
 
 
 def frame(first: np.ndarray, hint: np.ndarray) -> np.ndarray:
