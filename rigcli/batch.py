@@ -20,14 +20,11 @@ from pathlib import Path
 from typing import Protocol
 
 from rigcli.errors import RigcliError
-from rigcli.export.formats import is_whole, write_rig
-from rigcli.export.retarget import retarget
-from rigcli.io.atomic import all_or_none, atomic_output, identities, leftover_temporaries
+from rigcli.export.formats import is_whole
+from rigcli.io.atomic import atomic_output, identities, leftover_temporaries
 from rigcli.io.bvh import Motion
-from rigcli.io.mesh import SUPPORTED_EXTENSIONS, load_mesh
-from rigcli.io.rignet import read_rignet
+from rigcli.io.mesh import SUPPORTED_EXTENSIONS
 from rigcli.pipeline import ModelMissing, Rigger
-from rigcli.preprocess.prepared import Prepared
 
 log = logging.getLogger("rigcli")
 
@@ -227,17 +224,7 @@ class Worker:
             log.warning("%s existed but is incomplete or unreadable: rigged again", path)
         start = time.perf_counter()
         try:
-            mesh = self.rigger.upright(load_mesh(task.source))
-            skeleton = read_rignet(task.skeleton)[0] if task.skeleton is not None else None
-            prepared = Prepared(mesh)
-            bones = self.rigger.skeleton(mesh, skeleton, prepared)
-            motion = self.settings.motion
-            clip = retarget(motion, bones) if motion is not None else None  # before the skinning's work
-            rig = self.rigger.bind(mesh, bones, prepared)
-            with all_or_none():  # a file's outputs appear together or not at all
-                for output in task.outputs:
-                    output.parent.mkdir(parents=True, exist_ok=True)
-                    write_rig(output, rig, motion=clip)
+            rig = self.rigger.rig_file(task.source, task.outputs, task.skeleton, self.settings.motion)
         except Exception as error:  # whatever one file does, the worker goes on to the next
             reason = str(error) if isinstance(error, RigcliError) else f"{type(error).__name__}: {error}"
             return Result(task.source, FAILED, time.perf_counter() - start, error=reason,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -11,6 +12,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
+from rigcli.export.formats import write_rig
+from rigcli.export.retarget import retarget
+from rigcli.io.atomic import all_or_none
+from rigcli.io.bvh import Motion
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.models import selector_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
@@ -45,9 +52,41 @@ class Rigger:
     up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
     selector_checkpoint: Path | None = None
 
+    def rig_file(
+        self, source: Path, outputs: Sequence[Path] = (), skeleton: Path | None = None, motion: Motion | None = None,
+        *, skeleton_only: Path | None = None, preview: Path | None = None, max_influences: int = 4,
+        demo_animation: bool = False,
+    ) -> Rig | None:
+        """The whole pipeline, as `rig` and every batch worker run it: the mesh file `source` rigged
+        to the RigNet `skeleton` (in its frame), or to one generated, and written to `outputs` (the
+        skeleton alone to `skeleton_only`, a picture to `preview`), `motion` played on it. The
+        outputs appear together when it returns, or none of them. The rig, or None when only the
+        skeleton is asked for (then nothing is skinned)."""
+        with stage("loading"):
+            mesh = self.upright(load_mesh(source))
+            given = read_rignet(skeleton)[0] if skeleton is not None else None
+        prepared = Prepared(mesh)  # what the skeleton and the weights both use
+        bones = self.skeleton(mesh, given, prepared)
+        clip = retarget(motion, bones) if motion is not None else None  # a clip the rig cannot play fails before the skinning
+        rig = self.bind(mesh, bones, prepared) if outputs or preview is not None else None
+        with all_or_none():
+            with stage("writing"):
+                if skeleton_only is not None:
+                    write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
+                for path in outputs:
+                    path.parent.mkdir(parents=True, exist_ok=True)  # a batch mirrors its input's folders
+                    write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation, motion=clip)
+            if preview is not None:
+                from rigcli.export.preview import render_preview  # on use: PIL is for pictures only
+
+                with stage("preview"):
+                    render_preview(rig, preview)
+        return rig
+
     def rig(self, mesh: Mesh, skeleton: Skeleton | None = None) -> Rig:
-        """Rig `mesh` turned Y up: skin it to `skeleton` (in the input's frame), or to one the model
-        generates. What the stages share is made once (`Prepared`: on a decimated proxy for a large mesh)."""
+        """`rig_file`'s rigging of a mesh in memory, for tests and benchmarks: `mesh` turned Y up,
+        skinned to `skeleton` (in the input's frame), or to one the model generates. What the stages
+        share is made once (`Prepared`: on a decimated proxy for a large mesh)."""
         mesh = self.upright(mesh)
         prepared = Prepared(mesh)
         return self.bind(mesh, self.skeleton(mesh, skeleton, prepared), prepared)

@@ -12,7 +12,7 @@ from rigcli.choices import NAMINGS, SUFFIXES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
-from rigcli.io.atomic import all_or_none, check_not_input, check_writable
+from rigcli.io.atomic import check_not_input, check_writable
 
 log = logging.getLogger("rigcli")
 
@@ -39,22 +39,17 @@ log = logging.getLogger("rigcli")
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @rigger_options
-@all_or_none()  # a run that fails leaves none of its outputs
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
             up: str, ordering: str, seed: int, generator: str, max_influences: int, demo_animation: bool, naming: str,
             preview: Path | None, motion_path: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.
     from rigcli.cli.progress import stage_display
-    from rigcli.export.formats import ANIMATED, check_output, write_rig
-    from rigcli.export.preview import image_format, render_preview
-    from rigcli.export.retarget import motion_roles, retarget
+    from rigcli.export.formats import ANIMATED, check_output
+    from rigcli.export.preview import image_format
+    from rigcli.export.retarget import motion_roles
     from rigcli.io.bvh import read_bvh
-    from rigcli.io.mesh import load_mesh
-    from rigcli.io.rignet import read_rignet, write_rignet
     from rigcli.pipeline import ModelMissing, Rigger
-    from rigcli.preprocess.prepared import Prepared
-    from rigcli.stages import stage
 
     if quiet:
         log.setLevel(logging.ERROR)
@@ -85,33 +80,20 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     rigger = Rigger(ordering, seed, generator, naming, up)
     with stage_display(quiet):
         try:
-            with stage("loading"):
-                mesh = rigger.upright(load_mesh(input_path))
-                given = read_rignet(skeleton)[0] if skeleton is not None else None
-            prepared = Prepared(mesh)  # what the skeleton and the weights both use
-            bones = rigger.skeleton(mesh, given, prepared)
-            clip = retarget(motion, bones) if motion is not None else None
-            if skeleton_only is not None:
-                with stage("writing"):
-                    write_rignet(skeleton_only, bones.rotated(mesh.turn.T))  # in the input's frame
-                log.info("wrote %s", skeleton_only)
-            if not outputs and preview is None:
-                return 0
-            rig = rigger.bind(mesh, bones, prepared)
+            rig = rigger.rig_file(input_path, outputs, skeleton, motion, skeleton_only=skeleton_only, preview=preview,
+                                  max_influences=max_influences, demo_animation=demo_animation)
         except ModelMissing as error:
             click.echo(f"rig: {error}", err=True)
             return EXIT_UNAVAILABLE
-        with stage("writing"):
-            for path in outputs:
-                write_rig(path, rig, max_influences=max_influences, demo_animation=demo_animation, motion=clip)
-        if preview is not None:
-            with stage("preview"):
-                render_preview(rig, preview)
-    log.info(
-        "wrote %s: %d joints, %d vertices in %.1f s",
-        ", ".join(map(str, outputs + ((preview,) if preview else ()))),
-        len(rig.skeleton), len(mesh.vertices), time.perf_counter() - start,
-    )
+    # Logged once the outputs exist: `rig_file` renames them into place as it returns.
+    if skeleton_only is not None:
+        log.info("wrote %s", skeleton_only)
+    if rig is not None:
+        log.info(
+            "wrote %s: %d joints, %d vertices in %.1f s",
+            ", ".join(map(str, outputs + ((preview,) if preview else ()))),
+            len(rig.skeleton), len(rig.mesh.vertices), time.perf_counter() - start,
+        )
     return 0
 
 
