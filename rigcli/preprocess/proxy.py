@@ -14,6 +14,7 @@ import scipy.sparse
 import scipy.spatial
 import trimesh
 
+from rigcli.preprocess import raycasting
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.skinning.parts import connected_parts, weld
 
@@ -117,11 +118,7 @@ def closest_triangles(
 def closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each of `points` `(V,3)`, the triangle of `vertices`, `faces` with the closest point to it
     `(V,)` and the barycentric coordinates `(V,3)` of that point."""
-    import open3d as o3d  # here, not at the top: importing open3d takes over a second
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
-    closest = scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
+    closest = raycasting.scene(vertices, faces).compute_closest_points(raycasting.points(points))
     u, v = closest["primitive_uvs"].numpy().astype(np.float64).T
     barycentric = np.column_stack([1.0 - u - v, u, v]).clip(0.0, None)
     return closest["primitive_ids"].numpy().astype(np.int64), barycentric / barycentric.sum(axis=1, keepdims=True)

@@ -15,6 +15,7 @@ import scipy.ndimage
 import skimage.measure
 
 from rigcli.errors import InputError
+from rigcli.preprocess import raycasting
 from rigcli.preprocess.normalize import UnitCube
 
 # Voxels along the input's largest extent. Parts survive however thin (they become slabs two voxels
@@ -85,14 +86,10 @@ def truncated_distance(
     low = unit.min(axis=0) - (margin + 0.5) * pitch
     shape = BLOCK * np.ceil((np.ptp(unit, axis=0) / pitch + 2 * margin + 1) / BLOCK).astype(np.int64)
 
-    import open3d as o3d  # here, not at the top: importing open3d takes over a second
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(unit.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    triangles = raycasting.scene(unit, faces)
 
     def distance_to(indices: np.ndarray) -> np.ndarray:
-        points = (low + pitch * indices).astype(np.float32)
-        return scene.compute_distance(o3d.core.Tensor(points)).numpy()
+        return triangles.compute_distance(raycasting.points(low + pitch * indices)).numpy()
 
     # Refine only blocks that may hold a voxel within the band: distance is 1-Lipschitz, so a block whose
     # centre is farther than band + its half diagonal is beyond the band everywhere.
