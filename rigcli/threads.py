@@ -23,11 +23,25 @@ def cpu_count() -> int:
 def default_workers(per_worker_gib: float = 2.0) -> int:
     """Worker processes a batch can run side by side here: one a core, as many as the memory
     available now holds at `per_worker_gib` each (a worker with its models rigging a large mesh)."""
-    try:
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**30
-    except (ValueError, OSError, AttributeError):
+    available = available_gib()
+    if available is None:
         return cpu_count()
     return max(1, min(cpu_count(), int(available // per_worker_gib)))
+
+
+def available_gib() -> float | None:
+    """Memory that processes can have now without swapping, in GiB: the kernel's estimate, which
+    counts the page cache it would drop (free memory alone leaves that out); None where unknown."""
+    try:
+        with open("/proc/meminfo") as meminfo:
+            fields = dict(line.split(":", 1) for line in meminfo)
+        return int(fields["MemAvailable"].split()[0]) / 2**20
+    except (OSError, KeyError, ValueError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**30
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 @contextlib.contextmanager
