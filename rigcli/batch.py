@@ -1,6 +1,7 @@
 """Rig a folder of meshes: plan each file's outputs, run the files on a supervised pool of workers, report.
 
-Each worker keeps one `Rigger`, so its models load once. A file that fails, takes longer than the
+Each worker keeps one `Rigger`, so its models load once; the pipeline's modules load in the workers
+alone, so the batch's own process starts them at once and then only plans, waits and reports. A file that fails, takes longer than the
 timeout or kills its worker is recorded and the batch goes on; a hung or dead worker is replaced.
 Writers go through `atomic_output`, so a file's outputs appear whole and together; `skip_existing`
 still checks each existing one (`is_whole`), since a file can be damaged or foreign, and the
@@ -17,14 +18,14 @@ from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
-from rigcli.errors import RigcliError
-from rigcli.export.formats import is_whole
+from rigcli.choices import SUPPORTED_EXTENSIONS
+from rigcli.errors import ModelMissing, RigcliError
 from rigcli.io.atomic import atomic_output, identities, leftover_temporaries
-from rigcli.io.bvh import Motion
-from rigcli.io.mesh import SUPPORTED_EXTENSIONS
-from rigcli.pipeline import ModelMissing, Rigger
+
+if TYPE_CHECKING:
+    from rigcli.io.bvh import Motion
 
 log = logging.getLogger("rigcli")
 
@@ -111,6 +112,8 @@ def triage(tasks: Iterable[Task], skip_existing: bool) -> tuple[list[Task], list
     whole is skipped, and one with an output that is not whole is rigged again. Temporary files that
     killed writers left beside the outputs are removed.
     """
+    if skip_existing:  # the writers' modules load only to look at outputs that exist
+        from rigcli.export.formats import is_whole
     tasks = list(tasks)
     inputs = {key: path for task in tasks for path in (task.source, task.skeleton) if path is not None
               for key in identities(path)}
@@ -172,9 +175,10 @@ Event = Ready | Unavailable | Died | Result
 
 @dataclass(frozen=True)
 class WorkerSettings:
-    """How every worker of a batch rigs: as `rigger` does (its models not loaded yet)."""
+    """How every worker of a batch rigs: as a `Rigger` made of the settings `rigger` (its keyword
+    arguments), which each worker makes for itself."""
 
-    rigger: Rigger
+    rigger: dict[str, str]
     generate: bool = True  # skeletons are generated; False when every task gives its own
     motion: Motion | None = None  # played on every rig (each must be a humanoid's)
 
@@ -198,8 +202,11 @@ class Worker:
     """
 
     def __init__(self, settings: WorkerSettings) -> None:
+        # Imported here, in the worker's process: the batch's own never needs the pipeline's modules.
+        from rigcli.pipeline import Rigger
+
         self.settings = settings
-        self.rigger = replace(settings.rigger)  # a fresh Rigger: models load in this process
+        self.rigger = Rigger(**settings.rigger)
         self.warnings = Warnings()
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)
@@ -207,7 +214,10 @@ class Worker:
         warnings.simplefilter("ignore")  # libraries' warnings (numpy, trimesh) would garble the batch's screen
 
     def warm_up(self) -> Ready | Unavailable:
-        """Load the models now, so that a file's timeout counts that file's work only."""
+        """Load the models now, and open3d, the slowest import of the stages, so that a file's time
+        and timeout count that file's work only."""
+        from rigcli.preprocess import raycasting
+
         try:
             if self.settings.generate and self.rigger.generator == "learned":
                 self.rigger.joint_selector
@@ -215,6 +225,7 @@ class Worker:
                 self.rigger.up_scorer
         except ModelMissing as error:
             return Unavailable(str(error))
+        raycasting.open3d()
         return Ready()
 
     def rig(self, task: Task) -> Result:
@@ -261,12 +272,13 @@ class Pool(Protocol):
 def supervise(pool: Pool, tasks: Sequence[Task], timeout: float | None, record: Callable[[Result], None]) -> None:
     """Rig `tasks` on `pool`'s workers, calling `record` with each result as it arrives.
 
-    Each free worker takes the next task. One that spends more than `timeout` seconds on a file, or
+    Each free worker takes the next task, the largest files first, so that no worker is left with a
+    long one at the end while the others wait. One that spends more than `timeout` seconds on a file, or
     dies, is stopped, its file recorded (TIMEOUT or FAILED) and its partial outputs removed, and a
     fresh worker takes its slot. Raises `ModelMissing` when workers lack a model they need, and
     `RigcliError` when a worker cannot start.
     """
-    pending = deque(tasks)
+    pending = deque(sorted(tasks, key=input_size, reverse=True))
     running: dict[int, tuple[Task, float]] = {}
     starting: set[int] = set()
 
@@ -318,6 +330,14 @@ def supervise(pool: Pool, tasks: Sequence[Task], timeout: float | None, record: 
             pool.stop(slot)
         for task, _ in running.values():
             remove_temporaries(task)
+
+
+def input_size(task: Task) -> int:
+    """Bytes of `task`'s input, which its time grows with; 0 for one that cannot be read (it fails fast)."""
+    try:
+        return task.source.stat().st_size
+    except OSError:
+        return 0
 
 
 def succeeded(results: Iterable[Result]) -> bool:

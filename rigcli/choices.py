@@ -5,6 +5,8 @@ UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
 GENERATORS = ("learned", "geometric")
 NAMINGS = ("generic", "mixamo")
 ORDERINGS = ("spatial", "hier")
+# The mesh files an input may be, by suffix.
+SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx")
 # Each output format by name, as the suffix that picks its writer.
 FORMATS = {"glb": ".glb", "gltf": ".gltf", "fbx": ".fbx", "rignet": "_rig.txt"}
 SUFFIXES = tuple(FORMATS.values())

@@ -9,5 +9,9 @@ class InputError(RigcliError, ValueError):
     """An input file that cannot be used: unreadable, empty, degenerate or malformed."""
 
 
+class ModelMissing(RigcliError):
+    """A trained model the pipeline needs is not installed."""
+
+
 class SkeletonError(RigcliError, ValueError):
     """A skeleton that is not a single rooted tree."""

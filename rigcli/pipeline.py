@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rigcli.errors import RigcliError
+from rigcli.errors import ModelMissing, RigcliError
 from rigcli.export.formats import write_rig
 from rigcli.export.retarget import retarget
 from rigcli.io.atomic import all_or_none
@@ -33,10 +33,6 @@ if TYPE_CHECKING:
     from rigcli.skeleton.select import Selector
 
 log = logging.getLogger("rigcli")
-
-
-class ModelMissing(RigcliError):
-    """A trained model the pipeline needs is not installed."""
 
 
 @dataclass

@@ -24,15 +24,11 @@ from rigcli.batch import (
     FAILED, OK, SKIPPED, STATUSES, TIMEOUT, Pool, Result, WorkerSettings, plan, succeeded, supervise,
     triage, write_report,
 )
-from rigcli.choices import FORMATS
+from rigcli.choices import FORMATS, SUPPORTED_EXTENSIONS
 from rigcli.cli.common import EXIT_UNAVAILABLE, EXIT_USER_ERROR, run
 from rigcli.cli.options import rigger_options
-from rigcli.errors import RigcliError
-from rigcli.export.retarget import motion_roles
+from rigcli.errors import ModelMissing, RigcliError
 from rigcli.io.atomic import check_writable
-from rigcli.io.bvh import read_bvh
-from rigcli.io.mesh import SUPPORTED_EXTENSIONS
-from rigcli.pipeline import ModelMissing, Rigger
 from rigcli.threads import default_workers
 from rigcli.workers import ProcessPool, RayMissing, RayPool
 
@@ -85,10 +81,14 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
         raise RigcliError(f"no mesh files ({', '.join(SUPPORTED_EXTENSIONS)}) in {in_dir}{hint}")
     make_folder(out_dir)
     todo, results = triage(tasks, skip_existing)
-    motion = read_bvh(motion_path) if motion_path is not None else None
-    if motion is not None:
+    motion = None
+    if motion_path is not None:
+        from rigcli.export.retarget import motion_roles  # only for a clip: the batch's own process rigs nothing
+        from rigcli.io.bvh import read_bvh
+
+        motion = read_bvh(motion_path)
         motion_roles(motion)  # a clip that is no humanoid's fails before any file is rigged
-    settings = WorkerSettings(Rigger(ordering, generator=generator, up=up),
+    settings = WorkerSettings({"ordering": ordering, "generator": generator, "up": up},
                               generate=skeletons is None, motion=motion)
     start = time.perf_counter()
     try:

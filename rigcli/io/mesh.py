@@ -23,12 +23,12 @@ import PIL.Image
 import pygltflib
 import trimesh
 
+from rigcli.choices import SUPPORTED_EXTENSIONS
 from rigcli.errors import InputError
 from rigcli.rig import Mesh
 
 log = logging.getLogger("rigcli")
 
-SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx")
 MAX_FACES = 5_000_000
 FLAT_RATIO = 1e-4
 # The `PIL.Image.info` key under which a texture keeps the bytes of the file it was read from, so a
