@@ -1,10 +1,13 @@
 """Batch throughput: models per minute with 1 and 2 workers on the same folder, and peak memory.
 
-    python benchmarks/batch.py [--data ../shared/data/rigged] [--models 4] [--workers 1 2] [--skeletons]
+    python benchmarks/batch.py [--data ../shared/data/rigged] [--models 4] [--workers 1 2 default]
+                               [--repeat 1] [--skeletons]
 
 The folder is the `--models` smallest OBJ models of `--data` (linked, not copied). Each worker count
-runs `rig-batch` in a child process into a fresh output folder, and the time is the whole run as a
-user waits for it: worker start, model loading, every file. `--skeletons` skins to the models' own
+runs `rig-batch` in a child process into a fresh output folder ("default": without `--workers`),
+and the time is the whole run as a user waits for it: worker start, model loading, every file. With
+`--repeat`, the worker counts take turns, round after round, so that a machine whose load changes
+weighs on each alike, and each row shows its median run. `--skeletons` skins to the models' own
 `_rig.txt` skeletons instead of generating them. Peak memory is the largest resident set among the
 batch's processes: a worker, since the batch process itself loads no model.
 """
@@ -30,7 +33,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--models", type=int, default=4)
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--workers", nargs="+", default=["1", "2"], help="worker counts, or default")
+    parser.add_argument("--repeat", type=int, default=1, help="rounds; each row shows its median run")
     parser.add_argument("--skeletons", action="store_true", help="skin to the given skeletons, do not generate")
     args = parser.parse_args()
     models = sorted((p for p in args.data.glob("*.obj") if p.with_name(f"{p.stem}_rig.txt").is_file()),
@@ -44,7 +48,13 @@ def main() -> None:
             (inputs / model.name).symlink_to(model.resolve())
             (skeletons / f"{model.stem}_rig.txt").symlink_to(model.with_name(f"{model.stem}_rig.txt").resolve())
         options = ["--skeletons", str(skeletons)] if args.skeletons else []
-        runs = [run(inputs, Path(scratch, f"out{n}"), n, options) for n in args.workers]
+        rounds = [[run(inputs, Path(scratch, f"out{n}-{r}"), n, options) for n in args.workers]
+                  for r in range(args.repeat)]
+    runs = [sorted(runs, key=lambda run: run[1])[len(runs) // 2] for runs in zip(*rounds)]
+    if args.repeat > 1:  # each round's ratios to its own first row, as a busy machine skews the seconds
+        for r, row in enumerate(rounds):
+            print(f"round {r + 1}: " + ", ".join(f"{n}: {seconds:.1f} s ({row[0][1] / seconds:.2f}x)"
+                                                  for n, (_, seconds, _, _) in zip(args.workers, row)))
 
     table = Table(title=f"rig-batch on {len(models)} models ({'given' if args.skeletons else 'generated'} skeletons), "
                         f"{os.cpu_count()} cores")
@@ -53,16 +63,17 @@ def main() -> None:
     for n, (rigged, seconds, per_model, peak_mb) in zip(args.workers, runs):
         rate = rigged / seconds * 60
         ratio = rate / (runs[0][0] / runs[0][1] * 60) if runs[0][0] else float("nan")
-        table.add_row(str(n), f"{rigged}/{len(models)}", f"{seconds:.1f}", f"{rate:.2f}", f"{ratio:.2f}x",
+        table.add_row(n, f"{rigged}/{len(models)}", f"{seconds:.1f}", f"{rate:.2f}", f"{ratio:.2f}x",
                       f"{per_model:.1f}", f"{peak_mb:.0f}")
     Console().print(table)
 
 
-def run(inputs: Path, out: Path, workers: int, options: list[str]) -> tuple[int, float, float, float]:
+def run(inputs: Path, out: Path, workers: str, options: list[str]) -> tuple[int, float, float, float]:
     """Files rigged, wall seconds, mean seconds per rigged file, and peak resident MB of one batch."""
     report = out.with_suffix(".json")
-    command = [sys.executable, "-m", "rigcli.cli.batch", str(inputs), "-o", str(out),
-               "--workers", str(workers), "--report", str(report), *options]
+    count = [] if workers == "default" else ["--workers", workers]
+    command = [sys.executable, "-m", "rigcli.cli.batch", str(inputs), "-o", str(out), *count,
+               "--report", str(report), *options]
     start = time.perf_counter()
     child = subprocess.Popen(command, stdout=subprocess.DEVNULL)
     # wait4's usage covers the child and every descendant it waited for: its workers.
