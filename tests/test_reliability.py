@@ -126,6 +126,29 @@ def test_a_failed_output_takes_the_written_ones_with_it(tmp_path: Path, monkeypa
     assert not list(tmp_path.iterdir())
 
 
+
+def test_rig_says_it_wrote_its_outputs_only_once_they_are_there(tmp_path: Path) -> None:
+    outputs = (tmp_path / "s_rig.txt", tmp_path / "a.glb")
+    present = []
+
+    class Watch(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if record.getMessage().startswith("wrote"):
+                present.append([path.is_file() for path in outputs])
+
+    logger, watch = logging.getLogger("rigcli"), Watch()
+    level = logger.level
+    logger.addHandler(watch)
+    logger.setLevel(logging.INFO)
+    try:
+        rig_command.main([str(MANNEQUIN), "--skeleton", str(MANNEQUIN_RIG), "--skeleton-only", str(outputs[0]),
+                          "-o", str(outputs[1])], standalone_mode=False)
+    finally:
+        logger.removeHandler(watch)
+        logger.setLevel(level)
+    assert present == [[True, True], [True, True]]
+
+
 # 4. OBJ faces numbered from 0.
 
 
