@@ -1,8 +1,9 @@
 """Rig a folder of meshes: plan each file's outputs, run the files on a supervised pool of workers, report.
 
 Each worker keeps one `Rigger`, so its models load once; the pipeline's modules load in the workers
-alone, so the batch's own process starts them at once and then only plans, waits and reports. A file that fails, takes longer than the
-timeout or kills its worker is recorded and the batch goes on; a hung or dead worker is replaced.
+alone, so the batch's own process starts them at once and then only plans, waits and reports. A file
+that fails, takes longer than the timeout or kills its worker is recorded and the batch goes on; a
+hung or dead worker is replaced.
 Writers go through `atomic_output`, so a file's outputs appear whole and together; `skip_existing`
 still checks each existing one (`is_whole`), since a file can be damaged or foreign, and the
 temporary files a killed writer leaves behind are removed, never taken as done.

@@ -63,7 +63,8 @@ class Rigger:
             given = read_rignet(skeleton)[0] if skeleton is not None else None
         prepared = Prepared(mesh)  # what the skeleton and the weights both use
         bones = self.skeleton(mesh, given, prepared)
-        clip = retarget(motion, bones) if motion is not None else None  # a clip the rig cannot play fails before the skinning
+        # A clip the rig cannot play fails before the skinning's work.
+        clip = retarget(motion, bones) if motion is not None else None
         rig = self.bind(mesh, bones, prepared) if outputs or preview is not None else None
         with all_or_none():
             with stage("writing"):

@@ -37,4 +37,5 @@ def test_open3d_is_loaded_without_its_viewers_and_they_still_load_on_request() -
         "assert 'dash' not in sys.modules and 'plotly' not in sys.modules\n"
     )
     assert not imported_after(f"import sys\n{code}") & {"dash", "plotly"}
-    assert "plotly" in imported_after(f"import sys\n{code}import open3d.visualization\nopen3d.visualization.draw_plotly")
+    viewer = "import open3d.visualization\nopen3d.visualization.draw_plotly"
+    assert "plotly" in imported_after(f"import sys\n{code}{viewer}")
