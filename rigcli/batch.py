@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import time
-import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from rigcli.choices import SUPPORTED_EXTENSIONS
+from rigcli.cli.common import hide_library_warnings
 from rigcli.errors import ModelMissing, RigcliError
 from rigcli.io.atomic import atomic_output, identities, leftover_temporaries
 
@@ -212,7 +212,7 @@ class Worker:
         logger = logging.getLogger("rigcli")
         logger.addHandler(self.warnings)
         logger.propagate = False
-        warnings.simplefilter("ignore")  # libraries' warnings (numpy, trimesh) would garble the batch's screen
+        hide_library_warnings()
 
     def warm_up(self) -> Ready | Unavailable:
         """Load the models now, and open3d, the slowest import of the stages, so that a file's time

@@ -287,3 +287,12 @@ def test_mixamo_names_on_a_fish_warn_and_keep_its_names(tmp_path: Path) -> None:
     (warning,) = [line for line in result.stderr.splitlines() if "warning" in line]
     assert "not a humanoid" in warning
     assert read_gltf_rig(output).skeleton.names == read_rignet(skeleton)[0].names
+
+
+@pytest.mark.parametrize("flags", [[], ["-W", "always"]])
+def test_library_warnings_are_hidden_unless_python_is_asked_for_them(flags: list[str]) -> None:
+    code = ("import warnings\nfrom rigcli.cli.common import hide_library_warnings\n"
+            "hide_library_warnings()\nwarnings.warn('from a library')")
+    result = subprocess.run([sys.executable, *flags, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0
+    assert ("from a library" in result.stderr) == bool(flags), result.stderr

@@ -34,6 +34,14 @@ class CommandFormatter(logging.Formatter):
         return f"{self.name}: {level}{record.getMessage()}"
 
 
+def hide_library_warnings() -> None:
+    """Silence the libraries' warnings (numpy, trimesh) in this process: they mean nothing to the
+    user and would garble `rig`'s display and a batch's progress; rigcli's own go through the log.
+    Each process needs it (a batch worker starts afresh); `python -W` still shows them."""
+    if not sys.warnoptions:
+        warnings.simplefilter("ignore")
+
+
 def run(command: click.Command, args: list[str] | None = None) -> None:
     """Run `command` as a program: never a traceback for the user's mistakes."""
     name = command.name or "rigcli"
@@ -42,8 +50,7 @@ def run(command: click.Command, args: list[str] | None = None) -> None:
     logger = logging.getLogger("rigcli")
     logger.addHandler(handler)
     logger.setLevel(logging.INFO)
-    # Libraries' warnings (numpy, trimesh) mean nothing to the user; rigcli's own go through the log.
-    warnings.simplefilter("ignore")
+    hide_library_warnings()
     try:
         code = command.main(args=args, prog_name=name, standalone_mode=False)
     except click.ClickException as error:
