@@ -2,19 +2,21 @@
 
 Both are a `rigcli.batch.Pool` of slots for `supervise`: start a worker in a slot, submit it a task,
 wait for events, stop it whatever it is doing. Each worker is a `Worker` (one `Rigger`, models
-loaded once) with its share of the cores: OpenMP, BLAS and torch threads = cores // workers.
+loaded once) with its share of the cores: OpenMP, BLAS and torch threads = cores // workers. Local
+workers are forked from a server that has imported the pipeline once.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import logging
 import multiprocessing
 import multiprocessing.connection
 import os
+import select
 import signal
 import socket
+import threading
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 
@@ -23,8 +25,8 @@ from rigcli.errors import RigcliError
 from rigcli.threads import cpu_count, environment, thread_variables
 
 
-# prctl's request for a signal when the parent process dies (linux/prctl.h).
-PR_SET_PDEATHSIG = 1
+# What the fork server imports once for every worker it forks: the pipeline and its libraries.
+PRELOAD = ["rigcli.workers", "rigcli.pipeline", "rigcli.skeleton.generate", "rigcli.skeleton.geometric"]
 
 
 class RayMissing(RigcliError):
@@ -37,8 +39,12 @@ class ProcessPool:
     def __init__(self, size: int, settings: WorkerSettings) -> None:
         self.size, self.settings = size, settings
         self.threads = max(1, cpu_count() // size)
-        # Spawned, not forked: a fresh interpreter shares no locks or threads with the batch's own.
-        self.context = multiprocessing.get_context("spawn")
+        # Forked from a server that has imported the pipeline once, so a worker (or its replacement)
+        # starts at once instead of importing it all again beside the others; the server is a fresh
+        # interpreter, which shares no locks or threads with the batch's own process. It starts with
+        # the first worker, in its environment, so one batch process holds one pool.
+        self.context = multiprocessing.get_context("forkserver")
+        self.context.set_forkserver_preload(PRELOAD)
         self.workers: dict[int, tuple[BaseProcess, Connection]] = {}
 
     def start(self, slot: int) -> None:
@@ -46,7 +52,7 @@ class ProcessPool:
         process = self.context.Process(
             target=serve, args=(theirs, self.settings, os.getpid()), name=f"rig-batch worker {slot}", daemon=True
         )
-        # The worker inherits the environment at start; BLAS reads it once, when numpy is imported.
+        # The fork server inherits the environment as it starts; BLAS reads it once, when numpy is imported.
         with environment(thread_variables(self.threads)):
             process.start()
         theirs.close()
@@ -103,12 +109,23 @@ def serve(connection: Connection, settings: WorkerSettings, batch: int) -> None:
 
 
 def die_with(batch: int) -> None:
-    """Have the kernel kill this process when the batch process `batch` dies, even by SIGKILL, so no
-    worker rigs or writes after its batch is gone (Linux; elsewhere the batch's pipe closing ends it)."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != batch:  # it died before the request was made
+    """Kill this worker and what it started (its process group) the moment the batch process `batch`
+    ends, even by SIGKILL, so that no worker rigs or writes after its batch is gone: a thread waits
+    for the batch's end on a pidfd. (The batch is not its parent, the fork server is, which lives
+    as long as its workers do.) Where there are no pidfds (Linux before 5.3, other systems), the
+    batch's pipe closing ends the worker once its file is done."""
+    try:
+        handle = os.pidfd_open(batch)
+    except ProcessLookupError:  # it has ended already
         os._exit(1)
+    except (AttributeError, OSError):
+        return
+
+    def watch() -> None:
+        select.select([handle], [], [])
+        os.killpg(0, signal.SIGKILL)
+
+    threading.Thread(target=watch, name="batch watch", daemon=True).start()
 
 
 def exit_reason(code: int | None) -> str:
