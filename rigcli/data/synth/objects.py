@@ -99,16 +99,20 @@ def hinge(
     axis: np.ndarray,
     width: float,
     depth: float,
+    tip: bool = False,
 ) -> int:
     """A joint at `pivot` turning about `axis`: a lid, door, blade or arm segment.
 
     It owns a `bar` from the pivot to `end` and a knuckle, a disc around the pivot, so the joint
-    sits inside its part and the part looks hinged.
+    sits inside its part and the part looks hinged. With `tip`, its bone ends at the far edge
+    (joint `NAME_end`), as artists rig lids and doors.
     """
     joint = builder.add(name, parent, pivot, depth / 2)
     radius, half_thickness = 0.6 * depth, 0.55 * width
     shapes.append(bar(joint, pivot, end, axis, width, depth))
     shapes.append(Disc(joint, pivot, unit(axis), radius, half_thickness, 0.4 * min(radius, half_thickness)))
+    if tip:
+        builder.add(f"{name}_end", joint, end, depth / 2)
     return joint
 
 
@@ -128,23 +132,6 @@ def linkage(
         parent = hinge(builder, shapes, name, parent, pivot, end, axis, width, depth)
         joints.append(parent)
     return joints
-
-
-def flap(
-    builder: SkeletonBuilder,
-    shapes: list[Shape],
-    name: str,
-    parent: int,
-    pivot: np.ndarray,
-    end: np.ndarray,
-    axis: np.ndarray,
-    width: float,
-    depth: float,
-) -> int:
-    """A `hinge` whose bone ends at the far edge (joint `NAME_end`), as artists rig lids and doors."""
-    joint = hinge(builder, shapes, name, parent, pivot, end, axis, width, depth)
-    builder.add(f"{name}_end", joint, end, depth / 2)
-    return joint
 
 
 def zigzag(start: np.ndarray, tilts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -433,12 +420,12 @@ def sample_hinged(rng: np.random.Generator) -> Draft:
         for name, sign in doors:
             pivot = np.array([sign * (width - thickness) / 2, height / 2, depth / 2 + 0.4 * thickness])
             swing = np.array([-sign * np.cos(opening), 0.0, np.sin(opening)]) * span
-            flap(builder, shapes, name, body, pivot, pivot + swing, UP, height * 0.95, thickness)
+            hinge(builder, shapes, name, body, pivot, pivot + swing, UP, height * 0.95, thickness, tip=True)
     else:  # a lid or screen, hinged along the top of the back edge
         name = "lid" if kind == "chest" else "screen"
         pivot = np.array([0.0, height, -(depth - thickness) / 2])
         swing = np.array([0.0, np.sin(opening), np.cos(opening)]) * depth
-        flap(builder, shapes, name, body, pivot, pivot + swing, ACROSS, width, thickness)
+        hinge(builder, shapes, name, body, pivot, pivot + swing, ACROSS, width, thickness, tip=True)
     return Draft(builder.skeleton(), shapes, "mechanism", blend=RIGID * thickness, tags=["object", kind])
 
 
@@ -491,7 +478,7 @@ def sample_vehicle(rng: np.random.Generator) -> Draft:
         pivot = centre + np.array([0.0, chassis / 2, -length / 2])
         rise = rng.uniform(0.2, 1.0)
         end = pivot + np.array([0.0, np.sin(rise), -np.cos(rise)]) * length * rng.uniform(0.4, 0.7)
-        flap(builder, shapes, "handle", root, pivot, end, ACROSS, width * 0.6, tread)
+        hinge(builder, shapes, "handle", root, pivot, end, ACROSS, width * 0.6, tread, tip=True)
         return Draft(builder.skeleton(), shapes, "mechanism", blend=RIGID * tread, tags=["toy", "cart"])
 
     cabin = np.array([width * 0.85, chassis * rng.uniform(0.7, 1.1), length * rng.uniform(0.4, 0.6)])
@@ -502,7 +489,7 @@ def sample_vehicle(rng: np.random.Generator) -> Draft:
         for side, sign in (("left", 1.0), ("right", -1.0)):
             pivot = centre + np.array([sign * width / 2, 0.0, cabin_centre[2] + cabin[2] / 2])
             swing = np.array([sign * np.sin(opening), 0.0, -np.cos(opening)]) * cabin[2] * 0.5
-            flap(builder, shapes, f"door_{side}", root, pivot, pivot + swing, UP, chassis * 0.9, tread)
+            hinge(builder, shapes, f"door_{side}", root, pivot, pivot + swing, UP, chassis * 0.9, tread, tip=True)
     return Draft(builder.skeleton(), shapes, "mechanism", blend=RIGID * tread, tags=["vehicle", "car"])
 
 
