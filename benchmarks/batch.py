@@ -9,7 +9,7 @@ and the time is the whole run as a user waits for it: worker start, model loadin
 `--repeat`, the worker counts take turns, round after round, so that a machine whose load changes
 weighs on each alike, and each row shows its median run. `--skeletons` skins to the models' own
 `_rig.txt` skeletons instead of generating them. Peak memory is the largest resident set among the
-batch's processes: a worker, since the batch process itself loads no model.
+batch's processes, read while they run: a worker, since the batch process itself loads no model.
 """
 
 from __future__ import annotations
@@ -76,15 +76,45 @@ def run(inputs: Path, out: Path, workers: str, options: list[str]) -> tuple[int,
                "--report", str(report), *options]
     start = time.perf_counter()
     child = subprocess.Popen(command, stdout=subprocess.DEVNULL)
-    # wait4's usage covers the child and every descendant it waited for: its workers.
-    _, status, usage = os.wait4(child.pid, 0)
+    # The workers are the fork server's children, which the batch never waits for, so wait4's usage
+    # leaves them out: their high-water marks are read while they run.
+    peak_kib = 0
+    while (done := os.waitpid(child.pid, os.WNOHANG))[0] == 0:
+        peak_kib = max([peak_kib, *map(high_water_kib, descendants(child.pid))])
+        time.sleep(0.5)
+    status = done[1]
     seconds = time.perf_counter() - start
     if os.waitstatus_to_exitcode(status) == 2:  # a model is missing: rig-batch has said which
         sys.exit(2)
     files = json.loads(report.read_text())["files"]
     rigged = [entry for entry in files if entry["status"] == "ok"]
     per_model = sum(entry["seconds"] for entry in rigged) / max(len(rigged), 1)
-    return len(rigged), seconds, per_model, usage.ru_maxrss / 1024
+    return len(rigged), seconds, per_model, peak_kib / 1024
+
+
+def descendants(root: int) -> list[int]:
+    """The processes below `root`, from each process's parent in /proc."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    below, frontier = [], [root]
+    while frontier:
+        frontier = [pid for pid, parent in parents.items() if parent in frontier]
+        below += frontier
+    return below
+
+
+def high_water_kib(pid: int) -> int:
+    """A process's peak resident memory so far (VmHWM), 0 once it has gone."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return 0
+    return next((int(line.split()[1]) for line in status.splitlines() if line.startswith("VmHWM:")), 0)
 
 
 if __name__ == "__main__":

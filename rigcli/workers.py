@@ -25,8 +25,10 @@ from rigcli.errors import RigcliError
 from rigcli.threads import cpu_count, environment, thread_variables
 
 
-# What the fork server imports once for every worker it forks: the pipeline and its libraries.
-PRELOAD = ["rigcli.workers", "rigcli.pipeline", "rigcli.skeleton.generate", "rigcli.skeleton.geometric"]
+# What the fork server imports once for every worker it forks: the pipeline and its libraries, and
+# the batch's command, which multiprocessing runs again in each worker as its main module.
+PRELOAD = ["rigcli.workers", "rigcli.pipeline", "rigcli.skeleton.generate", "rigcli.skeleton.geometric",
+           "rigcli.cli.batch"]
 
 
 class RayMissing(RigcliError):
