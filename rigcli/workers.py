@@ -26,9 +26,10 @@ from rigcli.threads import cpu_count, environment, thread_variables
 
 
 # What the fork server imports once for every worker it forks: the pipeline and its libraries, and
-# the batch's command, which multiprocessing runs again in each worker as its main module.
+# those of the batch's command (click, rich), which multiprocessing runs again in each worker as its
+# main module.
 PRELOAD = ["rigcli.workers", "rigcli.pipeline", "rigcli.skeleton.generate", "rigcli.skeleton.geometric",
-           "rigcli.cli.batch"]
+           "click", "rich.console", "rich.progress", "rich.table"]
 
 
 class RayMissing(RigcliError):
