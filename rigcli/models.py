@@ -55,6 +55,10 @@ def up_path() -> Path:
     return models_folder() / "up.pt"
 
 
+def refiner_path() -> Path:
+    return models_folder() / "refiner.pt"
+
+
 def read_checkpoint(path: str | os.PathLike, kind: str) -> tuple[dict, dict]:
     """A checkpoint's model weights as torch tensors, to train on, and the model config it was
     trained with (see `model_of`)."""

@@ -1,4 +1,4 @@
-"""`rig-train selector|up --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -17,6 +17,7 @@ from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint
 from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.select import SelectorConfig
+from rigcli.skinning.refine import RefinerConfig
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
@@ -95,6 +96,20 @@ def up(data: Path, out: Path, device: str, synth: int, width: int, exclude_prefi
         width = read_checkpoint(init, "up")[1]["width"]
     train_up_scorer(data, out, TrainConfig(**train_options), UpScorerConfig(width=width), synth, device,
                     init=init, exclude=exclude_prefix)
+
+
+@command.command()
+@training_options(batch_size=4096)
+@run_folder("runs/refiner", "the cached candidate features")
+@click.option("--width", default=RefinerConfig.width, show_default=True)
+def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tuple[str, ...], init: Path | None,
+            **train_options) -> None:
+    """Train the bone heat refiner on a folder of artist rigs (NAME.obj + NAME_rig.txt, not shards)."""
+    from rigcli.skinning.train_refiner import train_refiner
+
+    if init is not None:
+        width = read_checkpoint(init, "refiner")[1]["width"]
+    train_refiner(data, out, RefinerConfig(width=width), TrainConfig(**train_options), exclude_prefix, device, init)
 
 
 @command.command()

@@ -9,6 +9,8 @@ vertex that sees no bone holds to nothing and takes its neighbours' blend. The L
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import robust_laplacian
 import scipy.sparse
@@ -50,17 +52,44 @@ def skinning_prior(
     at the same place are welded first, so seams in the UVs are not seams in the weights. A part where
     no vertex sees a bone (an eye, a buckle off the skeleton) is bound to its nearest bones regardless.
     """
-    cube = UnitCube.fit(vertices)
+    surface = welded_surface(vertices, faces)
+    heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
+    weights = heat_weights(surface, heads, tails, solid, heat)
+    return sparse_rows(weights, threshold)[surface.vertex_of].astype(np.float32)
+
+
+@dataclass
+class Surface:
+    """A mesh welded for skinning: its distinct positions in its unit cube, the index among them of
+    each input vertex, its triangles over them (degenerate ones dropped), their normals and parts."""
+
+    cube: UnitCube
+    vertices: np.ndarray
+    vertex_of: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    parts: np.ndarray
+    mesh: tuple[np.ndarray, np.ndarray]  # the input vertices and faces, which the solid is made of
+
+
+def welded_surface(vertices: np.ndarray, faces: np.ndarray) -> Surface:
     welded, vertex_of = weld(vertices)
     corners = vertex_of[faces]
     corners = corners[(corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) & (corners[:, 2] != corners[:, 0])]
-    heads, tails = bones(cube.apply(skeleton.joints), skeleton.parents)
-    distances = facing_distances(welded, vertex_normals(welded, corners), heads, tails)
+    return Surface(UnitCube.fit(vertices), welded, vertex_of, corners, vertex_normals(welded, corners),
+                   connected_parts(corners, len(welded)), (vertices, faces))
 
+
+def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: Solid | None = None,
+                 heat: float = HEAT) -> np.ndarray:
+    """`(V,J)` the heat equilibrium of the welded `surface` with the bones `heads`..`tails` in its unit
+    cube, clipped at 0 and not yet floored: every bone keeps a trace of weight nearly everywhere."""
+    welded, corners, cube = surface.vertices, surface.faces, surface.cube
+    distances = facing_distances(welded, surface.normals, heads, tails)
     closest = distances.min(axis=1)
     nearest = distances <= closest[:, None] * (1 + TIE)
     vertex, bone = np.nonzero(nearest)
-    occupancy, origin, pitch = solid_voxels(vertices, faces, RESOLUTION) if solid is None else solid
+    occupancy, origin, pitch = solid_voxels(*surface.mesh, RESOLUTION) if solid is None else solid
     seen = inside(welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone]),
                   occupancy, cube.apply(origin), pitch * cube.scale)
     sources = np.zeros_like(nearest)
@@ -69,7 +98,7 @@ def skinning_prior(
     laplacian, mass = robust_laplacian.mesh_laplacian(welded, corners)
     mass = mass.diagonal()
     # A vertex in no triangle, or on a part where no vertex sees a bone, holds to its nearest bones.
-    part = connected_parts(corners, len(welded))
+    part = surface.parts
     blind = (mass <= 0) | (np.bincount(part, sources.any(axis=1)) == 0)[part]
     sources[blind] = nearest[blind]
     shared = sources.sum(axis=1)
@@ -80,9 +109,14 @@ def skinning_prior(
     # ordering for symmetric matrices.
     factors = scipy.sparse.linalg.splu(system, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0,
                                        options={"SymmetricMode": True})
-    weights = np.clip(factors.solve(hold[:, None] * sources / np.maximum(shared, 1)[:, None]), 0, None)
+    return np.clip(factors.solve(hold[:, None] * sources / np.maximum(shared, 1)[:, None]), 0, None)
+
+
+def sparse_rows(weights: np.ndarray, threshold: float = THRESHOLD) -> np.ndarray:
+    """`weights` `(V,J)` less the influences below `threshold` of each row's strongest, rows summing to 1."""
+    weights = weights.copy()
     weights[weights < threshold * weights.max(axis=1, keepdims=True)] = 0.0
-    return (weights / weights.sum(axis=1, keepdims=True))[vertex_of].astype(np.float32)
+    return weights / weights.sum(axis=1, keepdims=True)
 
 
 def bones(joints: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,145 @@
+"""A learned correction of the bone heat prior (heat.py), run in numpy at rig time.
+
+Each vertex keeps the `CANDIDATES` bones the prior weights most; everything else gets 0, as artists
+weight a vertex to a few bones. A small MLP reads, for the vertex's candidates in the prior's order,
+how the prior weights them and how the vertex lies to each bone (distance, place along it, the way
+its normal faces, the bone's length and place in the tree, how the vertex's whole part is weighted),
+and says how much more or less each should weigh: the weights are the softmax over the candidates of
+the prior's log plus that correction, floored as the prior is. With a zero correction they are the
+prior's, so the model only learns where artists differ from bone heat.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.sparse
+
+from rigcli.models import read_arrays
+from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.rig import Skeleton
+from rigcli.skinning.heat import (THRESHOLD, Solid, Surface, bones, heat_weights, nearest_on_bones,
+                                  sparse_rows, welded_surface)
+
+# Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
+CANDIDATES = 6
+FEATURES = 15
+# The prior's weights below this count as this in its log: the heat reaches every bone a little.
+FAINTEST = 1e-6
+
+
+@dataclass
+class RefinerConfig:
+    candidates: int = CANDIDATES
+    width: int = 64
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, parents: np.ndarray,
+                       prior: np.ndarray, count: int = CANDIDATES) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each welded vertex's `count` candidate bones `(V,K)`, the strongest in `prior` `(V,J)` first
+    (bones past J repeat the last and are masked); `(V,K,FEATURES)` what the model reads of each; and
+    `(V,K)` whether each candidate is a real one."""
+    points, (vertex_count, joint_count) = surface.vertices, prior.shape
+    order = np.argsort(-prior, axis=1, kind="stable")[:, :count]
+    real = np.broadcast_to(np.arange(count) < joint_count, (vertex_count, count))
+    candidates = np.pad(order, ((0, 0), (0, count - order.shape[1])), mode="edge")
+    weight = np.take_along_axis(prior, candidates, axis=1)
+
+    head, tail = heads[candidates], tails[candidates]
+    direction = tail - head
+    length = np.linalg.norm(direction, axis=-1)
+    along = ((points[:, None] - head) * direction).sum(axis=-1) / np.maximum(length**2, 1e-12)
+    nearest = nearest_on_bones(points.repeat(count, axis=0), head.reshape(-1, 3), tail.reshape(-1, 3))
+    away = points[:, None] - nearest.reshape(vertex_count, count, 3)
+    distance = np.maximum(np.linalg.norm(away, axis=-1), 1e-4)
+    facing = (away * surface.normals[:, None]).sum(axis=-1) / distance
+
+    depth = tree_depths(parents)
+    children = np.bincount(parents[parents >= 0], minlength=len(parents))[candidates]
+    top = candidates[:, :1]
+    # How the vertex's whole connected part is weighted: a rigid piece is often one bone's alone.
+    part = surface.parts
+    members = scipy.sparse.csr_matrix((np.ones(vertex_count), (part, np.arange(vertex_count))))
+    part_share = np.asarray(members @ prior)[part] / np.bincount(part)[part][:, None]
+    part_weight = np.take_along_axis(part_share, candidates, axis=1)
+
+    features = np.stack([
+        real,
+        np.log(np.maximum(weight, FAINTEST)),
+        weight / np.maximum(weight[:, :1], 1e-12),
+        part_weight / np.maximum(part_share.max(axis=1, keepdims=True), 1e-12),
+        10 * distance,
+        np.log(distance / distance.min(axis=1, keepdims=True)),
+        along.clip(-0.5, 1.5),
+        facing,
+        np.log(np.maximum(length, 1e-3)),
+        np.log(distance / np.maximum(length, 1e-3)).clip(-5, 5),
+        depth[candidates] / max(depth.max(), 1),
+        children == 0,
+        parents[top] == candidates,
+        parents[candidates] == top,
+        np.broadcast_to(np.log(np.bincount(part)[part] / vertex_count)[:, None], (vertex_count, count)),
+    ], axis=-1)
+    return candidates, np.where(real[..., None], features, 0).astype(np.float32), real
+
+
+def tree_depths(parents: np.ndarray) -> np.ndarray:
+    """`(J,)` each joint's number of ancestors."""
+    depth = np.zeros(len(parents), int)
+    for joint in range(len(parents)):
+        walker = joint
+        while parents[walker] >= 0:
+            walker, depth[joint] = parents[walker], depth[joint] + 1
+    return depth
+
+
+class Refiner:
+    """The trained correction (refiner_net.py's `RefinerNet` weights), run in numpy."""
+
+    def __init__(self, weights: Weights, config: RefinerConfig) -> None:
+        self.weights, self.config = weights, config
+
+    def corrections(self, features: np.ndarray) -> np.ndarray:
+        """`(V,K)` logit corrections for `candidate_features`'s `(V,K,FEATURES)`."""
+        w = self.weights
+        x = (features.reshape(len(features), -1) - w["mean"]) / w["std"]
+        x = gelu(linear(w, "mlp.0", x))
+        x = gelu(linear(w, "mlp.2", x))
+        return linear(w, "mlp.4", x)
+
+    def __call__(self, vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
+                 solid: Solid | None = None) -> np.ndarray:
+        """`(V,J)` float32 skinning weights, as `skinning_prior`'s but corrected."""
+        surface = welded_surface(vertices, faces)
+        heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
+        prior = heat_weights(surface, heads, tails, solid)
+        candidates, features, real = candidate_features(surface, heads, tails, skeleton.parents, prior,
+                                                        self.config.candidates)
+        weights = refined(prior, candidates, features[..., 1], real, self.corrections(features))
+        return weights[surface.vertex_of].astype(np.float32)
+
+
+def refined(prior: np.ndarray, candidates: np.ndarray, log_prior: np.ndarray, real: np.ndarray,
+            corrections: np.ndarray) -> np.ndarray:
+    """`(V,J)` weights: `candidate_weights` on each vertex's candidate bones, 0 elsewhere."""
+    weights = np.zeros_like(prior)
+    # Padding repeats the last real candidate with weight 0: written first, so the real one stands.
+    np.put_along_axis(weights, candidates[:, ::-1], candidate_weights(log_prior, real, corrections)[:, ::-1], axis=1)
+    return weights
+
+
+def candidate_weights(log_prior: np.ndarray, real: np.ndarray, corrections: np.ndarray) -> np.ndarray:
+    """`(V,K)` the softmax over the real candidates of `log_prior + corrections`, floored as the prior."""
+    logits = np.where(real, log_prior + corrections, -np.inf)
+    shares = np.exp(logits - logits.max(axis=1, keepdims=True))
+    return sparse_rows(shares, THRESHOLD)
+
+
+def load_refiner(path: str | os.PathLike) -> Refiner:
+    weights, config = read_arrays(path, "refiner")
+    return Refiner(weights, RefinerConfig(**config))

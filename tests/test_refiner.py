@@ -1,0 +1,69 @@
+"""The bone heat refiner: rig runs it in numpy as torch runs it, and a zero correction is the prior."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import RIGGED, requires_shared
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.models import refiner_path
+from rigcli.skinning.heat import bones, heat_weights, skinning_prior, welded_surface
+from rigcli.skinning.refine import Refiner, RefinerConfig, candidate_features, load_refiner
+from rigcli.skinning.refiner_net import RefinerNet
+from test_skinning_prior import two_fingers
+
+
+def random_refiner(seed: int = 0) -> RefinerNet:
+    """A refiner whose corrections are far from zero, and its inputs standardized as training does."""
+    torch.manual_seed(seed)
+    model = RefinerNet(RefinerConfig())
+    for parameter in model.mlp.parameters():
+        torch.nn.init.normal_(parameter, std=0.1)
+    return model.eval()
+
+
+def arrays(model: torch.nn.Module) -> dict[str, np.ndarray]:
+    return {name: tensor.detach().numpy() for name, tensor in model.state_dict().items()}
+
+
+def test_rig_runs_the_refiner_in_numpy_as_torch_runs_it(tmp_path) -> None:
+    vertices, faces, skeleton = two_fingers()
+    surface = welded_surface(vertices, faces)
+    heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
+    _, features, real = candidate_features(surface, heads, tails, skeleton.parents,
+                                           heat_weights(surface, heads, tails))
+    # Five joints for six candidates: the sixth is padding.
+    assert real.all(axis=0).tolist() == [True] * 5 + [False]
+    model = random_refiner()
+    with torch.no_grad():
+        theirs = model(torch.as_tensor(features)).numpy()
+    assert np.abs(theirs).max() > 1
+    torch.save({"model": model.state_dict(), "model_config": {"kind": "refiner", **model.config.to_dict()}},
+               tmp_path / "refiner.pt")
+    np.testing.assert_allclose(load_refiner(tmp_path / "refiner.pt").corrections(features), theirs, atol=1e-5)
+
+
+def test_with_no_correction_the_refiner_gives_the_prior() -> None:
+    vertices, faces, skeleton = two_fingers()
+    model = RefinerNet(RefinerConfig())
+    weights = Refiner(arrays(model), model.config)(vertices, faces, skeleton)
+    np.testing.assert_allclose(weights, skinning_prior(vertices, faces, skeleton), atol=1e-5)
+
+
+@requires_shared
+@pytest.mark.slow
+def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_the_prior() -> None:
+    if not refiner_path().is_file():
+        pytest.skip("no refiner is shipped")
+    name = "godot_LeftHandHumanoid"
+    mesh = load_mesh(RIGGED / f"{name}.obj")
+    skeleton, truth = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
+    refined = load_refiner(refiner_path())(mesh.vertices, mesh.faces, skeleton)
+    prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
+    assert refined.shape == prior.shape and np.allclose(refined.sum(axis=1), 1, atol=1e-5)
+    assert ((refined > 0).sum(axis=1) <= 4).all()
+    l1 = [np.abs(w - truth.toarray()).sum(axis=1).mean() for w in (refined, prior)]
+    assert l1[0] < l1[1]
