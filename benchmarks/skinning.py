@@ -4,8 +4,9 @@
 
 One procedural humanoid (rigcli.data.synth) and its skeleton, 2 units across (a person in metres),
 subdivided and decimated to each vertex count. Each measurement runs in a fresh process and gives
-seconds and the peak resident memory the call adds (peak_memory.py): rigcli's bone heat prior, after
-a warm-up call on a small mesh, and Blender's bone heat on the same mesh and skeleton (bone_heat.py; Blender's parenting alone, not building the scene).
+seconds and the peak resident memory the call adds (peak_memory.py): rigcli's bone heat prior and, where
+one is shipped, its refinement (rigcli.skinning.refine, the default), each after a warm-up call on a
+small mesh, and Blender's bone heat on the same mesh and skeleton (bone_heat.py; Blender's parenting alone, not building the scene).
 Ratios are to the prior.
 """
 
@@ -29,6 +30,7 @@ from rigcli.data.synth.generate import generate
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skinning.heat import skinning_prior
+from rigcli.skinning.refine import shipped_refiner
 
 VERTEX_COUNTS = (5_000, 20_000, 100_000)
 WARM_UP = 1_000  # vertices of the mesh that pays for lazy initialization (scipy, open3d) before timing
@@ -48,9 +50,11 @@ def humanoid(vertex_count: int) -> tuple[Mesh, Skeleton]:
     return Mesh.from_arrays(SIZE * cube.apply(vertices), faces), skeleton
 
 
-def cost(mesh: Mesh, skeleton: Skeleton) -> tuple[float, float]:
-    """Seconds and peak MiB of `rig`'s weights; run it in a fresh process (see peak_memory.py)."""
-    weights = lambda mesh, skeleton: skinning_prior(mesh.vertices, mesh.faces, skeleton)
+def cost(mesh: Mesh, skeleton: Skeleton, refined: bool) -> tuple[float, float]:
+    """Seconds and peak MiB of the prior's weights, or the shipped refiner's; run it in a fresh process
+    (see peak_memory.py)."""
+    method = shipped_refiner() if refined else skinning_prior
+    weights = lambda mesh, skeleton: method(mesh.vertices, mesh.faces, skeleton)
     weights(*humanoid(WARM_UP))
     _, seconds, mib = measured(weights, mesh, skeleton)
     return seconds, mib
@@ -70,12 +74,14 @@ def main() -> None:
     meshes = [humanoid(count) for count in VERTEX_COUNTS]
     table = Table(title=f"skinning cost, procedural humanoid, {len(meshes[0][1])} joints"
                         + ("" if python is None else f"; bone heat at scale {args.bone_heat_scale:g}"))
-    for column in ("V", "F", "prior s", "MiB", "bone heat s", "MiB", "x prior",
+    refined = shipped_refiner() is not None
+    for column in ("V", "F", "prior s", "MiB", "refined s", "MiB", "bone heat s", "MiB", "x prior",
                    "unweighted"):
         table.add_column(column, justify="right")
     for mesh, skeleton in meshes:
-        seconds, mib = in_fresh_process(cost, mesh, skeleton)
+        seconds, mib = in_fresh_process(cost, mesh, skeleton, False)
         row = [str(len(mesh.vertices)), str(len(mesh.faces)), f"{seconds:.2f}", f"{mib:.0f}"]
+        row += [f"{value:.{digits}f}" for value, digits in zip(in_fresh_process(cost, mesh, skeleton, True), (2, 0))] if refined else ["", ""]
         if python is None:
             row += ["", "", "", ""]
         else:

@@ -84,11 +84,17 @@ class Rigger:
         return Rig(mesh, skeleton, prepared.carry_back(self.weights(prepared, skeleton)))
 
     def weights(self, prepared: Prepared, skeleton: Skeleton) -> np.ndarray:
-        """`(V,J)` skinning weights of the prepared mesh: the bone heat prior (rigcli.skinning.heat)."""
+        """`(V,J)` skinning weights of the prepared mesh: the bone heat prior (rigcli.skinning.heat)
+        as the shipped refiner corrects it (rigcli.skinning.refine), the prior alone where none is."""
+        from rigcli.skinning.refine import shipped_refiner
+
         mesh = prepared.mesh
         solid = prepared.solid(heat.RESOLUTION)
+        refiner = shipped_refiner()
         with stage("skinning"):
-            return skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
+            if refiner is None:
+                return skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
+            return refiner(mesh.vertices, mesh.faces, skeleton, solid=solid)
 
     def generated_skeleton(self, prepared: Prepared) -> Skeleton:
         """The learned skeleton of the prepared mesh, or with `generator` "geometric" its simplified

@@ -21,7 +21,7 @@ def random_refiner(seed: int = 0) -> RefinerNet:
     torch.manual_seed(seed)
     model = RefinerNet(RefinerConfig())
     for parameter in model.mlp.parameters():
-        torch.nn.init.normal_(parameter, std=0.1)
+        torch.nn.init.normal_(parameter, std=0.5)
     return model.eval()
 
 

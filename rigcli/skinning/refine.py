@@ -11,13 +11,14 @@ prior's, so the model only learns where artists differ from bone heat.
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import scipy.sparse
 
-from rigcli.models import read_arrays
+from rigcli.models import read_arrays, refiner_path
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.rig import Skeleton
 from rigcli.skinning.heat import (THRESHOLD, Solid, Surface, bones, heat_weights, nearest_on_bones,
@@ -26,6 +27,8 @@ from rigcli.skinning.heat import (THRESHOLD, Solid, Surface, bones, heat_weights
 # Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
 CANDIDATES = 6
 FEATURES = 15
+# The feature that says how much of the mesh the vertex's connected part is (0 for a one-part mesh).
+PART_SIZE = 14
 # The prior's weights below this count as this in its log: the heat reaches every bone a little.
 FAINTEST = 1e-6
 
@@ -33,7 +36,7 @@ FAINTEST = 1e-6
 @dataclass
 class RefinerConfig:
     candidates: int = CANDIDATES
-    width: int = 64
+    width: int = 16
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -45,7 +48,7 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
     (bones past J repeat the last and are masked); `(V,K,FEATURES)` what the model reads of each; and
     `(V,K)` whether each candidate is a real one."""
     points, (vertex_count, joint_count) = surface.vertices, prior.shape
-    order = np.argsort(-prior, axis=1, kind="stable")[:, :count]
+    order = np.argsort(-prior, axis=1, kind="stable")[:, :count] if joint_count <= count else strongest(prior, count)
     real = np.broadcast_to(np.arange(count) < joint_count, (vertex_count, count))
     candidates = np.pad(order, ((0, 0), (0, count - order.shape[1])), mode="edge")
     weight = np.take_along_axis(prior, candidates, axis=1)
@@ -88,6 +91,12 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
     return candidates, np.where(real[..., None], features, 0).astype(np.float32), real
 
 
+def strongest(prior: np.ndarray, count: int) -> np.ndarray:
+    """`(V,count)` the columns of each row's `count` largest, the largest first."""
+    order = np.argpartition(-prior, count - 1, axis=1)[:, :count]
+    return np.take_along_axis(order, np.argsort(-np.take_along_axis(prior, order, axis=1), axis=1, kind="stable"), axis=1)
+
+
 def tree_depths(parents: np.ndarray) -> np.ndarray:
     """`(J,)` each joint's number of ancestors."""
     depth = np.zeros(len(parents), int)
@@ -107,10 +116,8 @@ class Refiner:
     def corrections(self, features: np.ndarray) -> np.ndarray:
         """`(V,K)` logit corrections for `candidate_features`'s `(V,K,FEATURES)`."""
         w = self.weights
-        x = (features.reshape(len(features), -1) - w["mean"]) / w["std"]
-        x = gelu(linear(w, "mlp.0", x))
-        x = gelu(linear(w, "mlp.2", x))
-        return linear(w, "mlp.4", x)
+        hidden = gelu(linear(w, "mlp.0", (features - w["mean"]) / w["std"]))
+        return linear(w, "mlp.2", hidden)[..., 0]
 
     def __call__(self, vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
                  solid: Solid | None = None) -> np.ndarray:
@@ -143,3 +150,10 @@ def candidate_weights(log_prior: np.ndarray, real: np.ndarray, corrections: np.n
 def load_refiner(path: str | os.PathLike) -> Refiner:
     weights, config = read_arrays(path, "refiner")
     return Refiner(weights, RefinerConfig(**config))
+
+
+@functools.cache
+def shipped_refiner() -> Refiner | None:
+    """The shipped refiner, read once a process (a batch worker rigs many meshes); None where none is
+    installed, and the prior is the weights."""
+    return load_refiner(refiner_path()) if refiner_path().is_file() else None

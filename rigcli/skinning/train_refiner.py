@@ -18,13 +18,15 @@ import torch
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.skinning.heat import bones, heat_weights, welded_surface
-from rigcli.skinning.refine import RefinerConfig, candidate_features, candidate_weights
+from rigcli.skinning.refine import PART_SIZE, RefinerConfig, candidate_features, candidate_weights
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
 
 HELD_OUT = 14
+# Weight of the corrections' mean square in the loss.
+PENALTY = 0.1
 
 
 def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
@@ -91,13 +93,15 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
     features = torch.as_tensor(np.concatenate([e["features"] for e in examples]))
     target = torch.as_tensor(np.concatenate([e["target"] for e in examples]))
     real = torch.as_tensor(np.concatenate([e["real"] for e in examples]))
-    # Each mesh weighs the same, as in the benchmarks' means over models.
-    share = torch.as_tensor(np.concatenate([e["count"] / e["count"].sum() for e in examples]))
+    # Each mesh weighs the same within its group, and the one-part and the many-part meshes weigh
+    # half each, as the benchmarks score them apart: most training meshes have many parts.
+    one_part = [bool((e["features"][:, 0, PART_SIZE] == 0).all()) for e in examples]
+    group = {True: sum(one_part), False: len(one_part) - sum(one_part)}
+    share = torch.as_tensor(np.concatenate([e["count"] / e["count"].sum() / group[one] for e, one in zip(examples, one_part)]))
 
     model = RefinerNet(model_config)
-    flat = features.flatten(1)
-    model.mean.copy_(flat.mean(dim=0))
-    model.std.copy_(flat.std(dim=0).clamp_min(1e-3))
+    model.mean.copy_(features.mean(dim=(0, 1)))
+    model.std.copy_(features.std(dim=(0, 1)).clamp_min(1e-3))
     log.info("%d meshes, %d vertices to train on; %d held out", len(examples), len(features), len(held_out))
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
@@ -105,9 +109,14 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
         return features[rows], target[rows], real[rows]
 
     def objective(model: torch.nn.Module, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        # The benchmarks' L1, not a cross-entropy: that one blends a vertex's bones where artists
+        # differ. The penalty keeps the prior where the training rigs' artists disagree with it only
+        # by their own habits, which rigs from elsewhere do not share.
         features, target, real = inputs
-        logits = (features[..., 1] + model(features)).masked_fill(~real, -torch.inf)
-        return -(target * torch.log_softmax(logits, dim=1).masked_fill(~real, 0)).sum(dim=1).mean()
+        corrections = model(features)
+        logits = (features[..., 1] + corrections).masked_fill(~real, -torch.inf)
+        l1 = (torch.softmax(logits, dim=1) - target).abs().sum(dim=1).mean()
+        return l1 + PENALTY * (corrections * real).square().mean()
 
     def validate(model: torch.nn.Module) -> dict[str, float]:
         refined, prior = mean_l1(model, held_out)
