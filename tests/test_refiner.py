@@ -58,7 +58,7 @@ def test_with_no_correction_the_refiner_gives_the_prior() -> None:
 def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_the_prior() -> None:
     if not refiner_path().is_file():
         pytest.skip("no refiner is shipped")
-    name = "godot_LeftHandHumanoid"
+    name = "quaternius_Trex"
     mesh = load_mesh(RIGGED / f"{name}.obj")
     skeleton, truth = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
     refined = load_refiner(refiner_path())(mesh.vertices, mesh.faces, skeleton)
