@@ -11,7 +11,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import refiner_path
 from rigcli.skinning.heat import bones, heat_weights, skinning_prior, welded_surface
-from rigcli.skinning.refine import Refiner, RefinerConfig, candidate_features, load_refiner
+from rigcli.skinning.refine import CANDIDATES, Refiner, RefinerConfig, candidate_features, load_refiner
 from rigcli.skinning.refiner_net import RefinerNet
 from test_skinning_prior import two_fingers
 
@@ -64,6 +64,6 @@ def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_th
     refined = load_refiner(refiner_path())(mesh.vertices, mesh.faces, skeleton)
     prior = skinning_prior(mesh.vertices, mesh.faces, skeleton)
     assert refined.shape == prior.shape and np.allclose(refined.sum(axis=1), 1, atol=1e-5)
-    assert ((refined > 0).sum(axis=1) <= 4).all()
+    assert ((refined > 0).sum(axis=1) <= CANDIDATES).all()
     l1 = [np.abs(w - truth.toarray()).sum(axis=1).mean() for w in (refined, prior)]
     assert l1[0] < l1[1]
