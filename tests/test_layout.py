@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 INFERENCE = ("rigcli.pipeline", "rigcli.cli.rig", "rigcli.cli.batch", "rigcli.workers", "rigcli.skeleton.generate",
-             "rigcli.skeleton.select", "rigcli.skinning.heat", "rigcli.preprocess.up_scorer")
+             "rigcli.skeleton.select", "rigcli.skinning.heat", "rigcli.skinning.refine", "rigcli.preprocess.up_scorer")
 
 
 def test_inference_imports_no_training_or_evaluation_code() -> None:
