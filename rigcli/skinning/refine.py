@@ -1,10 +1,10 @@
 """A learned correction of the bone heat prior (heat.py), run in numpy at rig time.
 
 Each vertex keeps the `CANDIDATES` bones the prior weights most; everything else gets 0, as artists
-weight a vertex to a few bones. A small MLP reads, for the vertex's candidates in the prior's order,
-how the prior weights them and how the vertex lies to each bone (distance, place along it, the way
-its normal faces, the bone's length and place in the tree, how the vertex's whole part is weighted),
-and says how much more or less each should weigh: the weights are the softmax over the candidates of
+weight a vertex to a few bones. One small MLP reads, for each candidate, how the prior weights it and
+how the vertex lies to the bone (distance, place along it, the way its normal faces, the bone's length
+and place in the tree, how the vertex's whole part is weighted), and says how much more or less it
+should weigh: the weights are the softmax over the candidates of
 the prior's log plus that correction, floored as the prior is. With a zero correction they are the
 prior's, so the model only learns where artists differ from bone heat.
 """
