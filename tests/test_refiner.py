@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import RIGGED, requires_shared
+from conftest import RIGGED, TRAIN, requires_shared
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import refiner_path
@@ -67,3 +67,24 @@ def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_th
     assert ((refined > 0).sum(axis=1) <= CANDIDATES).all()
     l1 = [np.abs(w - truth.toarray()).sum(axis=1).mean() for w in (refined, prior)]
     assert l1[0] < l1[1]
+
+
+@requires_shared
+@pytest.mark.slow
+def test_rig_train_refiner_writes_a_checkpoint_rig_reads(tmp_path) -> None:
+    from rigcli.skinning.train_refiner import train_refiner
+    from rigcli.training import TrainConfig
+
+    data = tmp_path / "rigs"
+    data.mkdir()
+    for rig in sorted(TRAIN.glob("q_*_rig.txt"))[:15]:
+        name = rig.name[: -len("_rig.txt")]
+        for suffix in (".obj", "_rig.txt"):
+            (data / f"{name}{suffix}").symlink_to(TRAIN / f"{name}{suffix}")
+    config = TrainConfig(steps=20, batch_size=256, warmup_steps=2, checkpoint_every=20, validate_every=20)
+    last = train_refiner(data, tmp_path / "run", RefinerConfig(), config)
+    assert len(list((tmp_path / "run" / "cache").glob("*.npz"))) == 15
+    assert "held_out_l1" in (tmp_path / "run" / "train.log").read_text()
+    vertices, faces, skeleton = two_fingers()
+    weights = load_refiner(last)(vertices, faces, skeleton)
+    np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
