@@ -10,6 +10,7 @@ a tip's very end or a junction's centre; artists put them an elbow's width off t
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,13 +101,18 @@ def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray,
     return prune(Skeleton(curve.joints + moves, curve.parents, curve.names), keep_mask(probabilities, threshold))
 
 
-def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
-    """The curve skeleton as the model keeps and moves it. A cloud `(N,6)` with more points than the
-    model was trained on is subsampled to that many."""
+def joint_inputs(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """What the model reads of each curve joint: its position about the cloud's centroid,
+    `joint_patches` and `joint_features`. A cloud `(N,6)` with more points than the model was
+    trained on is subsampled to that many."""
     if len(cloud) > model.config.points:
         cloud = cloud[np.random.default_rng(seed).choice(len(cloud), model.config.points, replace=False)]
-    positions = curve.joints - cloud[:, :3].mean(axis=0)
-    probabilities, moves = model.predict(positions, joint_patches(curve.joints, cloud), joint_features(curve, cloud))
+    return curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud)
+
+
+def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
+    """The curve skeleton as the model keeps and moves it."""
+    probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))
     return move_and_keep(curve, probabilities, moves, model.config.threshold)
 
 
@@ -121,6 +127,11 @@ class Selector:
     def predict(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it, from
         the joints' positions about the cloud's centroid, `joint_patches` and `joint_features`."""
+        return self.decide(self.hidden(positions, patches, features))
+
+    def hidden(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> np.ndarray:
+        """`(J,width)` each joint's last hidden state, normed as the head reads it (the root finder
+        reads it too, root.py)."""
         weights, reach = self.weights, self.config.reach
         patches = patches.reshape(len(patches), -1, 6).astype(np.float32)
         patches = np.concatenate([patches[..., :3] / reach, patches[..., 3:]], axis=-1)
@@ -129,8 +140,17 @@ class Selector:
         x = x + linear(weights, "patch.2", gelu(linear(weights, "patch.0", patches))).max(axis=1)
         for layer in range(self.config.layers):
             x = block(weights, f"blocks.{layer}", x, self.config.heads)
-        out = linear(weights, "head.1", layer_norm(weights, "head.0", x)).astype(np.float64)
-        return 1 / (1 + np.exp(-out[:, 0])), reach * np.tanh(out[:, 1:])
+        return layer_norm(self.weights, "head.0", x)
+
+    def decide(self, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`predict`'s keep probabilities and moves from the joints' `hidden` states."""
+        out = linear(self.weights, "head.1", hidden).astype(np.float64)
+        return 1 / (1 + np.exp(-out[:, 0])), self.config.reach * np.tanh(out[:, 1:])
+
+    def digest(self) -> str:
+        """A short fingerprint of the weights, by which a root finder knows the selector it was
+        trained on."""
+        return hashlib.sha256(b"".join(self.weights[name].tobytes() for name in sorted(self.weights))).hexdigest()[:16]
 
 
 def load_selector(path: str | os.PathLike) -> Selector:
