@@ -51,6 +51,10 @@ def selector_path() -> Path:
     return models_folder() / "selector.pt"
 
 
+def root_path() -> Path:
+    return models_folder() / "root.pt"
+
+
 def up_path() -> Path:
     return models_folder() / "up.pt"
 

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
-from rigcli.models import selector_path, up_path
+from rigcli.models import root_path, selector_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Rig, Skeleton
@@ -23,6 +23,7 @@ from rigcli.stages import stage
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
+    from rigcli.skeleton.root import RootFinder
     from rigcli.skeleton.select import Selector
 
 log = logging.getLogger("rigcli")
@@ -105,7 +106,7 @@ class Rigger:
         selector = self.joint_selector
         points = prepared.points(selector.config.points, self.seed)
         with stage("skeleton"):
-            return ordered(learned_skeleton(mesh, selector, self.seed, points, solid), self.ordering)
+            return ordered(learned_skeleton(mesh, selector, self.seed, points, solid, self.root_finder), self.ordering)
 
     @cached_property
     def joint_selector(self) -> Selector:
@@ -119,6 +120,22 @@ class Rigger:
             from rigcli.skeleton.select import load_selector
 
             return load_selector(path)
+
+    @cached_property
+    def root_finder(self) -> RootFinder | None:
+        """The shipped root finder, where it is installed and reads the selector in use; else none,
+        and the skeleton keeps the curve skeleton's root."""
+        if not root_path().is_file():
+            return None
+        with stage("loading models"):
+            from rigcli.skeleton.root import load_root_finder
+
+            finder = load_root_finder(root_path())
+        if finder.config.selector != self.joint_selector.digest():
+            log.warning("%s was trained on another joint selector than %s: the root stays the curve skeleton's",
+                        root_path(), self.selector_checkpoint or selector_path())
+            return None
+        return finder
 
     @cached_property
     def up_scorer(self) -> UpScorer:

@@ -1,5 +1,5 @@
 """From a mesh to a skeleton in the mesh's own frame: its curve skeleton, thinned and moved by the
-learned joint selector."""
+learned joint selector, rooted where the learned root finder says."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.select import Selector, select_joints
+from rigcli.skeleton.root import RootFinder, rooted
+from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
 
 
 def learned_skeleton(
@@ -19,12 +20,16 @@ def learned_skeleton(
     seed: int = 0,
     points: tuple[np.ndarray, UnitCube] | None = None,
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,
+    root_finder: RootFinder | None = None,
 ) -> Skeleton:
     """The curve skeleton of `mesh` kept to the joints the selector says an artist would place, each
-    moved where it says. `points` and `solid` are the mesh's, where they are made already (see
-    `selector_inputs`)."""
+    moved where it says, and rooted where `root_finder` says (else at the curve skeleton's root).
+    `points` and `solid` are the mesh's, where they are made already (see `selector_inputs`)."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
-    selected = select_joints(selector, curve, cloud, seed)
+    hidden = selector.hidden(*joint_inputs(selector, curve, cloud, seed))
+    selected = move_and_keep(curve, *selector.decide(hidden), selector.config.threshold)
+    if root_finder is not None:
+        selected = rooted(selected, root_finder.position(hidden, curve.joints), root_finder.config.snap)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
 
 

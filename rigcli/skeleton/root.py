@@ -1,0 +1,75 @@
+"""Where an animator wants the root: the pelvis of a biped, the hips of a quadruped, the body of a fish.
+
+The curve skeleton's junction nearest the solid's centre is often the chest or a limb, and on many
+bodies no curve joint, nor bone, passes near the pelvis at all, so no rule that picks a curve joint
+will do. A small learned head over the joint selector's last hidden states (select.py) says where
+the root is: for each curve joint, a logit that the animator's root is nearest it and the offset
+from it to that root; the likeliest joint, offset, is the root. Picking one joint, not averaging
+them, commits to one body part where artists disagree (the pelvis, or a ground control). The
+selected skeleton is then rooted there: at its joint there, or at a new joint where none is close.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from rigcli.models import ModelConfig, read_arrays
+from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.rig import Skeleton, default_names
+
+
+@dataclass
+class RootConfig(ModelConfig):
+    """The root finder's sizes (`width`: the selector's, which it reads), and its settings: the
+    offset from a joint is at most `offset` along each axis (in the unit cube); a joint within `snap` of the
+    root is the root, no new joint beside it; `selector` is the digest of the selector it reads
+    (`Selector.digest`)."""
+
+    hidden: int = 64
+    offset: float = 0.25
+    snap: float = 0.03
+    selector: str = ""
+
+
+class RootFinder:
+    """The trained root finder as `rig` runs it: `RootHead`'s forward pass (train_root.py) in numpy."""
+
+    def __init__(self, config: RootConfig, weights: Weights) -> None:
+        self.config, self.weights = config, weights
+
+    def position(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """`(3,)` the root of one curve skeleton, from its joints' selector states `hidden`
+        `(J,width)` and its joints `(J,3)`, in their frame."""
+        out = linear(self.weights, "head.2", gelu(linear(self.weights, "head.0", hidden))).astype(np.float64)
+        likeliest = int(out[:, 0].argmax())
+        return joints[likeliest] + self.config.offset * np.tanh(out[likeliest, 1:])
+
+
+def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
+    """`skeleton` rooted at `position` `(3,)`: at its nearest joint when that is within `snap`, else
+    at a new joint there, joined where the skeleton is nearest it: into its nearest bone, which it
+    splits, or hung from that bone's end. Bones turn to point away from the new root."""
+    position = np.asarray(position, np.float64)
+    joints, bones = skeleton.joints, skeleton.bones
+    distances = np.linalg.norm(joints - position, axis=1)
+    if distances.min() <= snap or len(bones) == 0:
+        return Skeleton.from_bones(joints, bones, int(distances.argmin()), skeleton.names)
+    starts, ways = joints[bones[:, 0]], joints[bones[:, 1]] - joints[bones[:, 0]]
+    along = np.clip(np.einsum("bi,bi->b", position - starts, ways) / np.maximum(np.einsum("bi,bi->b", ways, ways), 1e-12), 0, 1)
+    nearest = int(np.linalg.norm(starts + along[:, None] * ways - position, axis=1).argmin())
+    new = len(joints)
+    if along[nearest] <= 0 or along[nearest] >= 1:
+        joined = [[bones[nearest, int(along[nearest] >= 1)], new]]
+    else:
+        joined = [[bones[nearest, 0], new], [new, bones[nearest, 1]]]
+        bones = np.delete(bones, nearest, axis=0)
+    return Skeleton.from_bones(np.vstack([joints, position]), np.vstack([bones, joined]), new, default_names(new + 1))
+
+
+def load_root_finder(path: str | os.PathLike) -> RootFinder:
+    """The root finder of a checkpoint, as numpy (config inside; optimizer state ignored)."""
+    weights, config = read_arrays(path, "root")
+    return RootFinder(RootConfig(**config), weights)

@@ -1,0 +1,70 @@
+"""The root finder: rooting a skeleton where it says, its numpy forward pass, and the shipped weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import RIGGED, requires_shared
+from rigcli.eval.skeleton import animator_root, root_distance
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.models import root_path
+from rigcli.pipeline import Rigger
+from rigcli.rig import Skeleton
+from rigcli.skeleton.root import RootConfig, RootFinder, rooted
+from rigcli.skeleton.train_root import RootHead, likeliest_roots
+
+
+def spine() -> Skeleton:
+    """A chest rooting a spine down to the pelvis, a leg below it, and an arm to the side."""
+    joints = np.array([[0, 1.0, 0], [0, 0.5, 0], [0, 0, 0], [0.5, 1.0, 0]])
+    return Skeleton(joints, np.array([-1, 0, 1, 0]), ("chest", "pelvis", "foot", "hand"))
+
+
+def test_a_joint_near_the_root_becomes_the_root_and_the_bones_turn_away_from_it() -> None:
+    skeleton = rooted(spine(), [0.01, 0.5, 0], snap=0.05)
+    assert skeleton.names == spine().names and np.array_equal(skeleton.joints, spine().joints)
+    assert list(skeleton.parents) == [1, -1, 1, 0]  # the pelvis roots; the chest hangs from it
+
+
+def test_a_root_beside_a_bone_splits_it() -> None:
+    skeleton = rooted(spine(), [0.02, 0.25, 0], snap=0.05)
+    assert len(skeleton) == 5 and skeleton.root == 4
+    assert np.allclose(skeleton.joints[4], [0.02, 0.25, 0])
+    assert sorted(skeleton.children(4)) == [1, 2]  # between the pelvis and the foot, which no longer touch
+    assert skeleton.parents[2] == 4 and skeleton.parents[0] == 1
+
+
+def test_a_root_beyond_the_skeleton_hangs_from_the_nearest_end() -> None:
+    skeleton = rooted(spine(), [0, -0.3, 0], snap=0.05)
+    assert skeleton.root == 4 and list(skeleton.children(4)) == [2]  # below the foot
+    assert len(skeleton.bones) == 4
+
+
+def test_rig_runs_the_root_head_in_numpy_as_torch_runs_it() -> None:
+    config = RootConfig(width=32, hidden=16)
+    torch.manual_seed(0)
+    head = RootHead(config).eval()
+    hidden, joints = np.random.default_rng(0).normal(size=(2, 9, 32)).astype(np.float32), np.random.default_rng(1).normal(size=(9, 3))
+    mask = torch.ones(1, 9, dtype=torch.bool)
+    with torch.no_grad():
+        theirs = likeliest_roots(head, torch.as_tensor(hidden[0])[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)[0]
+    weights = {name: tensor.numpy() for name, tensor in head.state_dict().items()}
+    np.testing.assert_allclose(RootFinder(config, weights).position(hidden[0], joints), theirs.numpy(), atol=1e-5)
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")
+@pytest.mark.parametrize("name", ["khronos_CesiumMan", "quaternius_Wolf"])
+def test_the_shipped_root_finder_roots_a_biped_and_a_quadruped_at_the_pelvis(name) -> None:
+    # The curve skeleton's centre junction is the chest of both: 17% and 27% of the diagonal away.
+    mesh = load_mesh(RIGGED / f"{name}.obj")
+    truth, weights = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
+    rigger = Rigger(ordering="hier")
+    assert rigger.root_finder is not None
+    skeleton = rigger.skeleton(mesh)
+    assert skeleton.root == 0  # hier: the root first
+    assert root_distance(skeleton, truth, animator_root(truth, weights, mesh.vertices), mesh.vertices) < 0.05
