@@ -2,13 +2,15 @@
 
     python benchmarks/skeleton.py [--generator learned geometric] [--selector weights/selector.pt]
                                   [--ordering spatial] [--data ../shared/data/rigged] [--json out.json]
+                                  [--held-out 20 --exclude-prefix mt_]
 
 Per model and generator: CD-J2J/J2B/B2B (x100, in the ground-truth mesh's unit cube) against its
 `_rig.txt` of the skeleton `rig` makes (`Rigger.skeleton`), its joint count, the distance from its
 root to the artist's (`animator_root`: the pelvis or hips where the artist's root is a weightless
 ground control), as a share of the bounding-box diagonal, and its time. The summary gives each
 generator's means, how many models it beats the first generator on by CD-J2J, and how many roots
-lie within 5% of the diagonal.
+lie within 5% of the diagonal. `--held-out 20 --exclude-prefix mt_` on `../shared/data/train` scores
+the artist rigs the models were not trained on.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from rigcli.data.dataset import is_held_out
 from rigcli.eval.skeleton import animator_root, root_distance, skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -42,6 +45,8 @@ def main() -> None:
     parser.add_argument("--ordering", choices=ORDERINGS, default="spatial")
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--held-out", type=int, metavar="PERCENT", help="only the rigs training holds out at this percent")
+    parser.add_argument("--exclude-prefix", nargs="+", default=[], help="leave out the models whose name starts so")
     args = parser.parse_args()
 
     rows: dict[str, dict[str, dict]] = {generator: {} for generator in args.generator}
@@ -49,6 +54,8 @@ def main() -> None:
     true_joints = []
     for rig_path in sorted(args.data.glob("*_rig.txt")):
         name = rig_path.name[: -len("_rig.txt")]
+        if name.startswith(tuple(args.exclude_prefix)) or (args.held_out is not None and not is_held_out(name, args.held_out)):
+            continue
         mesh = load_mesh(args.data / f"{name}.obj")
         truth, weights = read_rignet(rig_path, len(mesh.vertices))
         true_joints.append(len(truth))
@@ -66,10 +73,10 @@ def main() -> None:
     table = Table(title=f"{args.data}: {', '.join(args.generator)} ({args.ordering}); artists' joints beside")
     table.add_column("model")
     for generator in args.generator:
-        table.add_column(f"{generator} J2J / joints", justify="right")
+        table.add_column(f"{generator} J2J / joints / root", justify="right")
     table.add_column("artist joints", justify="right")
     for name, count in zip(names, true_joints):
-        table.add_row(name, *(f"{rows[g][name]['cd_j2j']:.2f} / {rows[g][name]['joints']}" for g in args.generator), str(count))
+        table.add_row(name, *(f"{rows[g][name]['cd_j2j']:.2f} / {rows[g][name]['joints']} / {rows[g][name]['root']:.3f}" for g in args.generator), str(count))
     console.print(table)
 
     summary = Table(title=f"means over {len(names)} models (artists: {np.mean(true_joints):.1f} joints)")
