@@ -24,14 +24,14 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from rigcli.choices import GENERATORS, ORDERINGS
 from rigcli.data.dataset import is_held_out
 from rigcli.eval.skeleton import animator_root, root_distance, skeleton_metrics
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import selector_path
-from rigcli.pipeline import GENERATORS, Rigger
+from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.skeleton.tokens import ORDERINGS
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 COLUMNS = ("cd_j2j", "cd_j2b", "cd_b2b", "joints", "root", "seconds")
