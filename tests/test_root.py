@@ -14,7 +14,7 @@ from rigcli.models import root_path
 from rigcli.pipeline import Rigger
 from rigcli.rig import Skeleton
 from rigcli.skeleton.root import RootConfig, RootFinder, rooted
-from rigcli.skeleton.train_root import RootHead, likeliest_roots
+from rigcli.skeleton.train_root import RootHead
 
 
 def spine() -> Skeleton:
@@ -50,7 +50,7 @@ def test_rig_runs_the_root_head_in_numpy_as_torch_runs_it() -> None:
     hidden, joints = np.random.default_rng(0).normal(size=(2, 9, 32)).astype(np.float32), np.random.default_rng(1).normal(size=(9, 3))
     mask = torch.ones(1, 9, dtype=torch.bool)
     with torch.no_grad():
-        theirs = likeliest_roots(head, torch.as_tensor(hidden[0])[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)[0]
+        theirs = head(torch.as_tensor(hidden[0])[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)[0]
     weights = {name: tensor.numpy() for name, tensor in head.state_dict().items()}
     np.testing.assert_allclose(RootFinder(config, weights).position(hidden[0], joints), theirs.numpy(), atol=1e-5)
 

@@ -3,10 +3,10 @@
 The curve skeleton's junction nearest the solid's centre is often the chest or a limb, and on many
 bodies no curve joint, nor bone, passes near the pelvis at all, so no rule that picks a curve joint
 will do. A small learned head over the joint selector's last hidden states (select.py) says where
-the root is: for each curve joint, a logit that the animator's root is nearest it and the offset
-from it to that root; the likeliest joint, offset, is the root. Picking one joint, not averaging
-them, commits to one body part where artists disagree (the pelvis, or a ground control). The
-selected skeleton is then rooted there: at its joint there, or at a new joint where none is close.
+the root is: a softmax over the curve joints whose weighted mean, plus a short offset read from
+the joints it weighs, is the root (it reaches roots off the curve, which picking the likeliest
+joint did not learn as well). The selected skeleton is then rooted there: at its joint there, or
+at a new joint where none is close.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from rigcli.rig import Skeleton, default_names
 @dataclass
 class RootConfig(ModelConfig):
     """The root finder's sizes (`width`: the selector's, which it reads), and its settings: the
-    offset from a joint is at most `offset` along each axis (in the unit cube); a joint within `snap` of the
+    offset is at most `offset` along each axis (in the unit cube); a joint within `snap` of the
     root is the root, no new joint beside it; `selector` is the digest of the selector it reads
     (`Selector.digest`)."""
 
@@ -43,9 +43,12 @@ class RootFinder:
     def position(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`(3,)` the root of one curve skeleton, from its joints' selector states `hidden`
         `(J,width)` and its joints `(J,3)`, in their frame."""
-        out = linear(self.weights, "head.2", gelu(linear(self.weights, "head.0", hidden))).astype(np.float64)
-        likeliest = int(out[:, 0].argmax())
-        return joints[likeliest] + self.config.offset * np.tanh(out[likeliest, 1:])
+        weights = self.weights
+        scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden)))[:, 0].astype(np.float64)
+        shares = np.exp(scores - scores.max())
+        shares /= shares.sum()
+        offset = linear(weights, "offset.2", gelu(linear(weights, "offset.0", (shares @ hidden).astype(np.float32))))
+        return shares @ joints + self.config.offset * np.tanh(offset.astype(np.float64))
 
 
 def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:

@@ -2,9 +2,8 @@
 
 Each rig becomes its curve skeleton's joints and their hidden states in the frozen joint selector,
 at `TURNS` turns about the vertical, and the joint an animator moves it by (`animator_root`). The
-loss is the cross-entropy of the curve joint nearest that root, plus the distance from that
-joint, offset, to the root as a share of the mesh's bounding-box diagonal, the measure the root is
-scored by. The examples are cached in the run folder.
+loss is the distance from the predicted root to that joint as a share of the mesh's bounding-box
+diagonal, the measure the root is scored by. The examples are cached in the run folder.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from rigcli.data.dataset import is_held_out
 from rigcli.errors import RigcliError
@@ -43,24 +41,19 @@ NEAR = 0.05
 
 
 class RootHead(nn.Module):
-    """Logits `(B,J)` that each curve joint is the one nearest the animator's root, and the roots
-    `(B,J,3)` it would give, from the joints' selector states and positions."""
+    """The root `(B,3)` of each curve skeleton from its joints' selector states and positions."""
 
     def __init__(self, config: RootConfig) -> None:
         super().__init__()
         self.config = config
-        self.head = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 4))
+        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 1))
+        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3))
 
-    def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """`hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
-        out = self.head(hidden)
-        return out[..., 0].masked_fill(~mask, -torch.inf), joints + self.config.offset * torch.tanh(out[..., 1:])
-
-
-def likeliest_roots(model: RootHead, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """`(B,3)` each curve skeleton's root: its likeliest joint, offset (`RootFinder.position`)."""
-    logits, roots = model(hidden, joints, mask)
-    return roots[torch.arange(len(roots)), logits.argmax(dim=-1)]
+        shares = torch.softmax(self.score(hidden)[..., 0].masked_fill(~mask, -torch.inf), dim=-1)
+        pooled = torch.einsum("bj,bjc->bc", shares, hidden)
+        return torch.einsum("bj,bjc->bc", shares, joints) + self.config.offset * torch.tanh(self.offset(pooled))
 
 
 @dataclass(frozen=True)
@@ -130,21 +123,16 @@ def make_batch(examples: list[RootExample]):
 
 
 def root_loss(model: RootHead, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """Cross-entropy of the joint nearest the animator's root, plus the distance from the root it
-    gives to the animator's, as a share of the diagonal."""
+    """The mean distance from each predicted root to the animator's, as a share of the diagonal."""
     hidden, joints, target, per_diagonal, mask = inputs
-    logits, roots = model(hidden, joints, mask)
-    nearest = (joints - target[:, None]).norm(dim=-1).masked_fill(~mask, torch.inf).argmin(dim=-1)
-    missed = (roots[torch.arange(len(roots)), nearest] - target).norm(dim=-1) * per_diagonal
-    return F.cross_entropy(logits, nearest) + missed.mean()
+    return ((model(hidden, joints, mask) - target).norm(dim=-1) * per_diagonal).mean()
 
 
 def root_distances(model: RootHead, examples: list[RootExample]) -> np.ndarray:
     """`(E,)` each example's distance, unturned, from the predicted root to the animator's, as a share of the diagonal."""
     device = next(model.parameters()).device
     with torch.no_grad():
-        found = [likeliest_roots(model, *(t.to(device) for t in pad([[e.hidden[0]], [e.joints[0]]])))[0].cpu().numpy()
-                 for e in examples]
+        found = [model(*(t.to(device) for t in pad([[e.hidden[0]], [e.joints[0]]])))[0].cpu().numpy() for e in examples]
     return np.array([np.linalg.norm(f - e.target[0]) * e.per_diagonal for f, e in zip(found, examples)])
 
 
