@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 import torch
@@ -14,6 +16,8 @@ from rigcli.models import root_path
 from rigcli.pipeline import Rigger
 from rigcli.rig import Skeleton
 from rigcli.skeleton.root import RootConfig, RootFinder, rooted
+from rigcli.skeleton.select import SelectorConfig
+from rigcli.skeleton.selector_net import JointSelector
 from rigcli.skeleton.train_root import RootHead
 
 
@@ -55,12 +59,22 @@ def test_rig_runs_the_root_head_in_numpy_as_torch_runs_it() -> None:
     np.testing.assert_allclose(RootFinder(config, weights).position(hidden[0], joints), theirs.numpy(), atol=1e-5)
 
 
+@pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")
+def test_a_root_finder_trained_on_another_selector_is_not_used(tmp_path, caplog) -> None:
+    config = SelectorConfig(width=32, heads=2, layers=1)
+    torch.save({"model": JointSelector(config).state_dict(), "model_config": {"kind": "selector", **config.to_dict()},
+                "step": 0}, tmp_path / "other.pt")
+    with caplog.at_level(logging.WARNING, logger="rigcli"):
+        assert Rigger(selector_checkpoint=tmp_path / "other.pt").root_finder is None
+    assert "trained on another joint selector" in caplog.text
+
+
 @pytest.mark.slow
 @requires_shared
 @pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")
-@pytest.mark.parametrize("name", ["khronos_CesiumMan", "quaternius_Wolf"])
-def test_the_shipped_root_finder_roots_a_biped_and_a_quadruped_at_the_pelvis(name) -> None:
-    # The curve skeleton's centre junction is the chest of both: 17% and 27% of the diagonal away.
+@pytest.mark.parametrize("name", ["khronos_CesiumMan", "quaternius_Dolphin"])
+def test_the_shipped_root_finder_roots_a_biped_at_the_pelvis_and_a_dolphin_in_its_body(name) -> None:
+    # The curve skeleton's own roots are 17% and 8% of the diagonal away from the artists'.
     mesh = load_mesh(RIGGED / f"{name}.obj")
     truth, weights = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
     rigger = Rigger(ordering="hier")
