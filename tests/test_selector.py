@@ -17,7 +17,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import selector_inputs
-from rigcli.skeleton.postprocess import merge_close, prune
+from rigcli.skeleton.postprocess import prune
 from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_patches, keep_mask, load_selector,
                                    select_joints)
 from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
@@ -34,15 +34,6 @@ def test_pruning_keeps_the_marked_joints_the_root_and_branch_points_and_reattach
     kept = prune(arm_curve(), np.array([0, 0, 1, 0, 0, 1], bool))
     assert kept.names == ("root", "spine", "head", "a3")  # the spine branches, so it stays
     assert list(kept.parents) == [-1, 0, 1, 1]  # the hand hangs from the spine
-
-
-def test_joints_closer_than_the_tolerance_merge_and_the_root_stays_the_root() -> None:
-    curve = arm_curve()  # the spine and the arm's joints are 0.1 apart, the spine's ends 0.3 from it
-    merged = merge_close(Skeleton(curve.joints, np.array([1, -1, 1, 1, 3, 4]), curve.names), 0.15)
-    assert len(merged) == 3 and merged.root == 0
-    assert np.allclose(merged.joints[0], [0.15, 0, 0])  # the spine, rooting, and the arm: one joint at their mean
-    assert sorted(merged.children(0)) == [1, 2] and np.allclose(merged.joints[1:, 2] ** 2, 0.09)
-    assert len(merge_close(curve, 0.5)) == len(curve)  # one joint left would be no skeleton
 
 
 def test_features_say_degree_thickness_and_distances_along_the_curve() -> None:

@@ -10,13 +10,8 @@ from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
 from rigcli.skeleton.geometric import geometric_skeleton
-from rigcli.skeleton.postprocess import merge_close
 from rigcli.skeleton.root import RootFinder, rooted
 from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
-
-# Kept joints closer than this (in the unit cube) are one: the curve skeleton's junctions and bends
-# crowd where an artist places one joint.
-MERGE_TOLERANCE = 0.05
 
 
 def learned_skeleton(
@@ -28,12 +23,11 @@ def learned_skeleton(
     root_finder: RootFinder | None = None,
 ) -> Skeleton:
     """The curve skeleton of `mesh` kept to the joints the selector says an artist would place, each
-    moved where it says, those within `MERGE_TOLERANCE` merged, and rooted where `root_finder` says
-    (else at the curve skeleton's root).
+    moved where it says, and rooted where `root_finder` says (else at the curve skeleton's root).
     `points` and `solid` are the mesh's, where they are made already (see `selector_inputs`)."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
     hidden = selector.hidden(*joint_inputs(selector, curve, cloud, seed))
-    selected = merge_close(move_and_keep(curve, *selector.decide(hidden), selector.config.threshold), MERGE_TOLERANCE)
+    selected = move_and_keep(curve, *selector.decide(hidden), selector.config.threshold)
     if root_finder is not None:
         selected = rooted(selected, root_finder.position(hidden, curve.joints), root_finder.config.snap)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)

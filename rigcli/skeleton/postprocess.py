@@ -87,16 +87,3 @@ def prune(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
             parent = skeleton.parents[parent]
         parents.append(index[parent] if parent >= 0 else -1)
     return Skeleton(skeleton.joints[keep], np.array(parents), tuple(np.array(skeleton.names)[keep]))
-
-
-def merge_close(skeleton: Skeleton, tolerance: float) -> Skeleton:
-    """The skeleton with joints within `tolerance` of each other (transitively) merged at their
-    mean, its bones kept where they form a tree; the root's group is the root. Unchanged where
-    that would leave a single joint."""
-    order = skeleton.topological_order()  # the root first: merge_close_joints keeps joint 0 first
-    rank = np.empty(len(order), np.int64)
-    rank[order] = np.arange(len(order))
-    joints, bones = merge_close_joints(skeleton.joints[order], rank[skeleton.bones], tolerance)
-    if len(joints) < 2:
-        return skeleton
-    return Skeleton.from_bones(joints, spanning_tree(joints, bones), 0)
