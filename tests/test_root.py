@@ -18,7 +18,7 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.root import RootConfig, RootFinder, rooted
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import RootHead
+from rigcli.skeleton.train_root import TURNS, RootExample, RootHead, make_batch, root_loss
 
 
 def spine() -> Skeleton:
@@ -57,6 +57,24 @@ def test_rig_runs_the_root_head_in_numpy_as_torch_runs_it() -> None:
         theirs = head(torch.as_tensor(hidden[0])[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)[0]
     weights = {name: tensor.numpy() for name, tensor in head.state_dict().items()}
     np.testing.assert_allclose(RootFinder(config, weights).position(hidden[0], joints), theirs.numpy(), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_a_tiny_root_head_learns_to_put_the_root_below_the_joint_its_states_mark() -> None:
+    joints = np.random.default_rng(0).normal(size=(TURNS, 6, 3)).astype(np.float32)
+    hidden = np.zeros((TURNS, 6, 16), np.float32)
+    hidden[:, 2, 0] = 1.0  # the pelvis, say
+    example = RootExample(hidden, joints, joints[:, 2] - [0, 0, 0.1], 1.0, "marked")
+    torch.manual_seed(0)
+    head = RootHead(RootConfig(width=16, hidden=16))
+    optimizer = torch.optim.AdamW(head.parameters(), 1e-2)
+    batch = make_batch([example])
+    for step in range(300):
+        loss = root_loss(head, batch(torch.Generator().manual_seed(step), 4))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert loss.item() < 0.02
 
 
 @pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")
