@@ -222,6 +222,7 @@ class Worker:
         try:
             if self.settings.generate and self.rigger.generator == "learned":
                 self.rigger.joint_selector
+                self.rigger.root_finder
             if self.rigger.up == "auto":
                 self.rigger.up_scorer
         except ModelMissing as error:
