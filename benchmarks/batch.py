@@ -81,7 +81,7 @@ def run(inputs: Path, out: Path, workers: str, options: list[str]) -> tuple[int,
     peak_kib = 0
     while (done := os.waitpid(child.pid, os.WNOHANG))[0] == 0:
         peak_kib = max([peak_kib, *map(high_water_kib, descendants(child.pid))])
-        time.sleep(0.5)
+        time.sleep(0.05)  # finer than a file's time, so the wall time is not rounded up to the poll
     status = done[1]
     seconds = time.perf_counter() - start
     if os.waitstatus_to_exitcode(status) == 2:  # a model is missing: rig-batch has said which
