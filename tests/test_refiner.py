@@ -88,3 +88,18 @@ def test_rig_train_refiner_writes_a_checkpoint_rig_reads(tmp_path) -> None:
     vertices, faces, skeleton = two_fingers()
     weights = load_refiner(last)(vertices, faces, skeleton)
     np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
+
+
+def test_without_an_installed_refiner_the_weights_are_the_prior_and_rig_says_so(
+    monkeypatch: pytest.MonkeyPatch, tmp_path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from rigcli.skinning import refine
+
+    monkeypatch.setattr(refine, "refiner_path", lambda: tmp_path / "refiner.pt")
+    refine.shipped_refiner.cache_clear()
+    try:
+        with caplog.at_level("WARNING", logger="rigcli"):
+            assert refine.shipped_refiner() is None
+    finally:
+        refine.shipped_refiner.cache_clear()
+    assert "no skinning refiner is installed" in caplog.text and str(tmp_path) in caplog.text

@@ -12,6 +12,7 @@ prior's, so the model only learns where artists differ from bone heat.
 from __future__ import annotations
 
 import functools
+import logging
 import os
 from dataclasses import asdict, dataclass
 
@@ -155,5 +156,9 @@ def load_refiner(path: str | os.PathLike) -> Refiner:
 @functools.cache
 def shipped_refiner() -> Refiner | None:
     """The shipped refiner, read once a process (a batch worker rigs many meshes); None where none is
-    installed, and the prior is the weights."""
-    return load_refiner(refiner_path()) if refiner_path().is_file() else None
+    installed, and the prior is the weights (said once, as the weights are then bone heat's alone)."""
+    if not refiner_path().is_file():
+        logging.getLogger("rigcli").warning("no skinning refiner is installed (%s is missing): "
+                                            "the weights are bone heat's alone", refiner_path())
+        return None
+    return load_refiner(refiner_path())
