@@ -52,10 +52,17 @@ def skinning_prior(
     at the same place are welded first, so seams in the UVs are not seams in the weights. A part where
     no vertex sees a bone (an eye, a buckle off the skeleton) is bound to its nearest bones regardless.
     """
+    surface, _, _, weights = bone_heat(vertices, faces, skeleton, solid, heat)
+    return sparse_rows(weights, threshold)[surface.vertex_of].astype(np.float32)
+
+
+def bone_heat(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton, solid: Solid | None = None,
+              heat: float = HEAT) -> tuple[Surface, np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh `welded_surface`, its skeleton's bones (heads and tails `(J,3)` in the surface's unit
+    cube) and their `heat_weights` `(V',J)` over the welded vertices, not yet floored."""
     surface = welded_surface(vertices, faces)
     heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
-    weights = heat_weights(surface, heads, tails, solid, heat)
-    return sparse_rows(weights, threshold)[surface.vertex_of].astype(np.float32)
+    return surface, heads, tails, heat_weights(surface, heads, tails, solid, heat)
 
 
 @dataclass

@@ -22,8 +22,7 @@ import scipy.sparse
 from rigcli.models import read_arrays, refiner_path
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.rig import Skeleton
-from rigcli.skinning.heat import (THRESHOLD, Solid, Surface, bones, heat_weights, nearest_on_bones,
-                                  sparse_rows, welded_surface)
+from rigcli.skinning.heat import THRESHOLD, Solid, Surface, bone_heat, sparse_rows
 
 # Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
 CANDIDATES = 6
@@ -58,8 +57,7 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
     direction = tail - head
     length = np.linalg.norm(direction, axis=-1)
     along = ((points[:, None] - head) * direction).sum(axis=-1) / np.maximum(length**2, 1e-12)
-    nearest = nearest_on_bones(points.repeat(count, axis=0), head.reshape(-1, 3), tail.reshape(-1, 3))
-    away = points[:, None] - nearest.reshape(vertex_count, count, 3)
+    away = points[:, None] - (head + along.clip(0.0, 1.0)[..., None] * direction)
     distance = np.maximum(np.linalg.norm(away, axis=-1), 1e-4)
     facing = (away * surface.normals[:, None]).sum(axis=-1) / distance
 
@@ -123,9 +121,7 @@ class Refiner:
     def __call__(self, vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
                  solid: Solid | None = None) -> np.ndarray:
         """`(V,J)` float32 skinning weights, as `skinning_prior`'s but corrected."""
-        surface = welded_surface(vertices, faces)
-        heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
-        prior = heat_weights(surface, heads, tails, solid)
+        surface, heads, tails, prior = bone_heat(vertices, faces, skeleton, solid)
         candidates, features, real = candidate_features(surface, heads, tails, skeleton.parents, prior,
                                                         self.config.candidates)
         weights = refined(prior, candidates, features[..., 1], real, self.corrections(features))

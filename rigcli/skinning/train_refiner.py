@@ -17,7 +17,7 @@ import torch
 
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.skinning.heat import bones, heat_weights, welded_surface
+from rigcli.skinning.heat import bone_heat
 from rigcli.skinning.refine import PART_SIZE, RefinerConfig, candidate_features, candidate_weights
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.training import TrainConfig, train
@@ -34,9 +34,7 @@ def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
     candidates (`target`), and how many of the mesh's vertices each welded one stands for."""
     mesh = load_mesh(obj)
     skeleton, truth = read_rignet(rig, len(mesh.vertices))
-    surface = welded_surface(mesh.vertices, mesh.faces)
-    heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
-    prior = heat_weights(surface, heads, tails)
+    surface, heads, tails, prior = bone_heat(mesh.vertices, mesh.faces, skeleton)
     candidates, features, real = candidate_features(surface, heads, tails, skeleton.parents, prior, count)
     # Vertices welded into one are at one place with one set of weights (the data's README).
     first = np.empty(len(surface.vertices), int)
