@@ -44,14 +44,20 @@ def point_segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndar
 def nearest_on_segments(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """For each point `(P,3)`, the nearest point `(P,3)` on any of the segments `(S,2,3)` and its distance `(P,)`."""
     start, direction = segments[:, 0], segments[:, 1] - segments[:, 0]
-    length_squared = (direction**2).sum(axis=1)
-    offset = points[:, None, :] - start[None]
-    along = (offset * direction[None]).sum(axis=2) / np.maximum(length_squared, 1e-300)
-    nearest = start[None] + along.clip(0.0, 1.0)[..., None] * direction[None]  # (P,S,3)
+    nearest = start[None] + segment_fractions(points, segments)[..., None] * direction[None]  # (P,S,3)
     distances = np.linalg.norm(points[:, None, :] - nearest, axis=2)
     closest = distances.argmin(axis=1)
     rows = np.arange(len(points))
     return nearest[rows, closest], distances[rows, closest]
+
+
+def segment_fractions(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """`(P,S)` where on each segment `(S,2,3)` the nearest point to each point `(P,3)` lies: 0 at its
+    start, 1 at its end."""
+    start, direction = segments[:, 0], segments[:, 1] - segments[:, 0]
+    offset = points[:, None, :] - start[None]
+    along = (offset * direction[None]).sum(axis=2) / np.maximum((direction**2).sum(axis=1), 1e-300)
+    return along.clip(0.0, 1.0)
 
 
 def points_along(start: np.ndarray, end: np.ndarray, spacing: float) -> np.ndarray:

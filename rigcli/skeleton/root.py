@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rigcli.geometry import segment_fractions
 from rigcli.models import ModelConfig, read_arrays
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.rig import Skeleton, default_names
@@ -60,9 +61,10 @@ def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
     distances = np.linalg.norm(joints - position, axis=1)
     if distances.min() <= snap or len(bones) == 0:
         return Skeleton.from_bones(joints, bones, int(distances.argmin()), skeleton.names)
-    starts, ways = joints[bones[:, 0]], joints[bones[:, 1]] - joints[bones[:, 0]]
-    along = np.clip(np.einsum("bi,bi->b", position - starts, ways) / np.maximum(np.einsum("bi,bi->b", ways, ways), 1e-12), 0, 1)
-    nearest = int(np.linalg.norm(starts + along[:, None] * ways - position, axis=1).argmin())
+    segments = joints[bones]
+    along = segment_fractions(position[None], segments)[0]
+    on_bones = segments[:, 0] + along[:, None] * (segments[:, 1] - segments[:, 0])
+    nearest = int(np.linalg.norm(on_bones - position, axis=1).argmin())
     new = len(joints)
     if along[nearest] <= 0 or along[nearest] >= 1:
         joined = [[bones[nearest, int(along[nearest] >= 1)], new]]
