@@ -15,10 +15,11 @@ from rigcli.io.rignet import read_rignet
 from rigcli.models import root_path
 from rigcli.pipeline import Rigger
 from rigcli.rig import Skeleton
+from rigcli.skeleton.examples import TURNS, RigExample
 from rigcli.skeleton.root import RootConfig, RootFinder, rooted
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import TURNS, RootExample, RootHead, make_batch, root_loss
+from rigcli.skeleton.train_root import RootHead, make_batch, root_loss
 
 
 def spine() -> Skeleton:
@@ -64,7 +65,8 @@ def test_a_tiny_root_head_learns_to_put_the_root_below_the_joint_its_states_mark
     joints = np.random.default_rng(0).normal(size=(TURNS, 6, 3)).astype(np.float32)
     hidden = np.zeros((TURNS, 6, 16), np.float32)
     hidden[:, 2, 0] = 1.0  # the pelvis, say
-    example = RootExample(hidden, joints, joints[:, 2] - [0, 0, 0.1], 1.0, "marked")
+    artist = joints[:, [2]] - [0, 0, 0.1]  # one joint, the root
+    example = RigExample(hidden, joints, artist, np.array([-1]), ("pelvis",), 0, 1.0, "marked")
     torch.manual_seed(0)
     head = RootHead(RootConfig(width=16, hidden=16))
     optimizer = torch.optim.AdamW(head.parameters(), 1e-2)

@@ -1,0 +1,87 @@
+"""Artist rigs as the learned skeleton heads see them: each rig's curve skeleton, its joints' states
+in the frozen joint selector, and the artist's skeleton in the same frame, at `TURNS` turns about
+the vertical (the selector's states change as a body turns). The heads over the selector's states
+(root.py, and any other) train on these; making them is the slow part, so they are cached.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rigcli.errors import RigcliError
+from rigcli.eval.skeleton import animator_root
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.preprocess.prepared import Prepared
+from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
+from rigcli.skeleton.generate import selector_inputs
+from rigcli.skeleton.geometric import RESOLUTION
+from rigcli.skeleton.select import Selector, joint_inputs
+
+log = logging.getLogger("rigcli")
+
+TURNS = 8
+
+
+@dataclass(frozen=True)
+class RigExample:
+    """One rig at `TURNS` turns, every position about the centroid of the cloud the selector read,
+    in the paper's frame: the curve joints' selector states `(T,J,width)` and positions `(T,J,3)`;
+    the artist's joints `(T,K,3)`, parents `(K,)` (-1 at the root) and names; `root`, the artist's
+    joint an animator moves the body by (`animator_root`); and `per_diagonal`, which turns a distance
+    there into a share of the mesh's bounding-box diagonal."""
+
+    hidden: np.ndarray
+    joints: np.ndarray
+    artist: np.ndarray
+    parents: np.ndarray
+    names: tuple[str, ...]
+    root: int
+    per_diagonal: float
+    name: str
+
+
+def rig_example(selector: Selector, folder: Path, name: str) -> RigExample:
+    """The rig `name` of `folder` as the pipeline would see it (rigcli.pipeline.Rigger)."""
+    mesh = load_mesh(folder / f"{name}.obj")
+    truth, weights = read_rignet(folder / f"{name}_rig.txt", len(mesh.vertices))
+    prepared = Prepared(mesh)
+    points = prepared.points(selector.config.points, 0)
+    cloud, curve, cube = selector_inputs(prepared.mesh, selector.config.points, 0, points, prepared.solid(RESOLUTION))
+    positions, patches, features = joint_inputs(selector, curve, cloud)
+    centroid = curve.joints[0] - positions[0]  # of the cloud the selector read
+    artist = to_paper_frame(cube.apply(truth.joints)) - centroid
+    hidden, joints, artists = [], [], []
+    for turn in (turn_about_vertical(360 * k / TURNS) for k in range(TURNS)):
+        turned = (patches.reshape(len(patches), -1, 3) @ turn.T).reshape(patches.shape)
+        hidden.append(selector.hidden(positions @ turn.T, turned, features))
+        joints.append(positions @ turn.T)
+        artists.append(artist @ turn.T)
+    diagonal = np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0))
+    return RigExample(np.array(hidden), np.array(joints, np.float32), np.array(artists, np.float32),
+                      np.asarray(truth.parents), tuple(truth.names), animator_root(truth, weights, mesh.vertices),
+                      1 / (cube.scale * diagonal), name)
+
+
+def load_rig_examples(selector: Selector, folder: Path, exclude: tuple[str, ...], cache: Path) -> list[RigExample]:
+    """Every rig of `folder` but those whose name starts with an `exclude` prefix, read from `cache`
+    or made and added there; a rig that cannot be read is left out with a warning."""
+    examples = torch.load(cache, weights_only=False) if cache.exists() else {}
+    names = [path.name[: -len("_rig.txt")] for path in sorted(folder.glob("*_rig.txt"))]
+    missing = [name for name in names if name not in examples and not name.startswith(exclude)]
+    for count, name in enumerate(missing):
+        try:
+            examples[name] = rig_example(selector, folder, name)
+        except RigcliError as error:
+            log.warning("left out %s: %s", name, error)
+        if count % 50 == 49:
+            log.info("made %d of %d examples", count + 1, len(missing))
+            torch.save(examples, cache)  # a long build resumes where it stopped
+    if missing:
+        torch.save(examples, cache)
+    return [examples[name] for name in names if name in examples and not name.startswith(exclude)]
