@@ -18,6 +18,20 @@ requires_rigcheck = pytest.mark.skipif(
 )
 
 
+def fit_briefly(model, objective, batch, steps: int, lr: float) -> float:
+    """Train `model` a few steps on `batch(generator, 4)` draws, for tests that a head can learn a
+    marked signal; the last loss."""
+    import torch  # on use: most tests never train
+
+    optimizer = torch.optim.AdamW(model.parameters(), lr)
+    for step in range(steps):
+        loss = objective(model, batch(torch.Generator().manual_seed(step), 4))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return loss.item()
+
+
 def assert_rigcheck_passes(path: Path, report: Path) -> str:
     """Run the real consumers (validator, three.js, Blender) on a rigged file; their summary lines."""
     result = subprocess.run(["bash", str(RIGCHECK), str(path), str(report)], capture_output=True, text=True, timeout=600)

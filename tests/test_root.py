@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import RIGGED, requires_shared
+from conftest import RIGGED, fit_briefly, requires_shared
 from rigcli.eval.skeleton import animator_root, root_distance
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -69,14 +69,7 @@ def test_a_tiny_root_head_learns_to_put_the_root_below_the_joint_its_states_mark
     example = RigExample(hidden, joints, artist, np.array([-1]), ("pelvis",), 0, 1.0, "marked")
     torch.manual_seed(0)
     head = RootHead(RootConfig(width=16, hidden=16))
-    optimizer = torch.optim.AdamW(head.parameters(), 1e-2)
-    batch = make_batch([example])
-    for step in range(300):
-        loss = root_loss(head, batch(torch.Generator().manual_seed(step), 4))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    assert loss.item() < 0.02
+    assert fit_briefly(head, root_loss, make_batch([example]), 300, 1e-2) < 0.02
 
 
 @pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")

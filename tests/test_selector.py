@@ -7,7 +7,7 @@ import pytest
 import torch
 from click.testing import CliRunner
 
-from conftest import RIGGED, requires_shared
+from conftest import RIGGED, fit_briefly, requires_shared
 from rigcli.cli.train import command as train_command
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.io.mesh import load_mesh
@@ -67,14 +67,7 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
     config = SelectorConfig(width=32, heads=2, layers=1, threshold=0.5)
     torch.manual_seed(0)
     model = JointSelector(config)
-    optimizer = torch.optim.AdamW(model.parameters(), 3e-3)
-    batch = make_batch([example])
-    for step in range(300):
-        loss = selection_loss(model, batch(torch.Generator().manual_seed(step), 4))
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-    assert loss.item() < 0.05
+    assert fit_briefly(model, selection_loss, make_batch([example]), 300, 3e-3) < 0.05
     chosen = select_joints(Selector(config, arrays(model)), curve, cloud)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
