@@ -1,4 +1,5 @@
-"""The bone heat refiner: rig runs it in numpy as torch runs it, and a zero correction is the prior."""
+"""The bone heat refiner: rig runs it in numpy as torch runs it, a zero correction is the prior, and its
+second pass reads how the first weighted each part."""
 
 from __future__ import annotations
 
@@ -11,16 +12,18 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import refiner_path
 from rigcli.skinning.heat import bones, heat_weights, skinning_prior, welded_surface
-from rigcli.skinning.refine import CANDIDATES, Refiner, RefinerConfig, candidate_features, load_refiner
+from rigcli.skinning.refine import (CANDIDATES, FLOOR, Refiner, RefinerConfig, candidate_features, candidate_shares,
+                                   context_features, load_refiner, on_bones)
 from rigcli.skinning.refiner_net import RefinerNet
-from test_skinning_prior import two_fingers
+from rigcli.rig import Skeleton
+from test_skinning_prior import box, two_fingers
 
 
 def random_refiner(seed: int = 0) -> RefinerNet:
     """A refiner whose corrections are far from zero, and its inputs standardized as training does."""
     torch.manual_seed(seed)
     model = RefinerNet(RefinerConfig())
-    for parameter in model.mlp.parameters():
+    for parameter in model.parameters():
         torch.nn.init.normal_(parameter, std=0.5)
     return model.eval()
 
@@ -29,28 +32,54 @@ def arrays(model: torch.nn.Module) -> dict[str, np.ndarray]:
     return {name: tensor.detach().numpy() for name, tensor in model.state_dict().items()}
 
 
-def test_rig_runs_the_refiner_in_numpy_as_torch_runs_it(tmp_path) -> None:
-    vertices, faces, skeleton = two_fingers()
+def candidates_of(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton) -> tuple:
+    """The welded surface, and its candidates, their features and which are real."""
     surface = welded_surface(vertices, faces)
     heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
-    _, features, real = candidate_features(surface, heads, tails, skeleton.parents,
-                                           heat_weights(surface, heads, tails))
+    return surface, *candidate_features(surface, heads, tails, skeleton.parents, heat_weights(surface, heads, tails))
+
+
+def test_rig_runs_the_refiner_in_numpy_as_torch_runs_it(tmp_path) -> None:
+    surface, candidates, features, real = candidates_of(*two_fingers())
     # Five joints for six candidates: the sixth is padding.
     assert real.all(axis=0).tolist() == [True] * 5 + [False]
     model = random_refiner()
+    first = candidate_shares(features[..., 1], real, 0)
+    both = np.concatenate([features, context_features(surface.parts, candidates, real, first, 5)], axis=-1)
     with torch.no_grad():
-        theirs = model(torch.as_tensor(features)).numpy()
-    assert np.abs(theirs).max() > 1
+        theirs = [model(torch.as_tensor(f), second).numpy() for f, second in ((features, False), (both, True))]
+    assert min(np.abs(t).max() for t in theirs) > 1
     torch.save({"model": model.state_dict(), "model_config": {"kind": "refiner", **model.config.to_dict()}},
                tmp_path / "refiner.pt")
-    np.testing.assert_allclose(load_refiner(tmp_path / "refiner.pt").corrections(features), theirs, atol=1e-5)
+    refiner = load_refiner(tmp_path / "refiner.pt")
+    np.testing.assert_allclose(refiner.corrections("first", features), theirs[0], atol=1e-5)
+    np.testing.assert_allclose(refiner.corrections("second", both), theirs[1], atol=1e-5)
 
 
 def test_with_no_correction_the_refiner_gives_the_prior() -> None:
     vertices, faces, skeleton = two_fingers()
     model = RefinerNet(RefinerConfig())
     weights = Refiner(arrays(model), model.config)(vertices, faces, skeleton)
-    np.testing.assert_allclose(weights, skinning_prior(vertices, faces, skeleton), atol=1e-5)
+    np.testing.assert_allclose(weights, skinning_prior(vertices, faces, skeleton, threshold=FLOOR), atol=1e-5)
+
+
+def test_the_second_pass_reads_how_the_first_weighted_each_part_on_its_own() -> None:
+    vertices, faces, skeleton = two_fingers()
+    # A ring beside the palm, apart from the hand: a part of its own.
+    ring = box([0.5, 0.0, 0.0], [0.7, 0.2, 0.4])
+    vertices, faces = np.concatenate([vertices, ring.vertices]), np.concatenate([faces, ring.faces + len(vertices)])
+    surface, candidates, features, real = candidates_of(vertices, faces, skeleton)
+    assert np.bincount(surface.parts).tolist() == [len(surface.vertices) - 8, 8]
+    first = candidate_shares(features[..., 1], real, 0)
+    context = context_features(surface.parts, candidates, real, first, len(skeleton))
+    share, weights = (on_bones(candidates, real, shares, len(skeleton)) for shares in (context[..., 1], first))
+    # Every vertex of a part sees the mean of the first pass's weights over that part alone.
+    for part in (0, 1):
+        np.testing.assert_allclose(share[surface.parts == part], np.broadcast_to(
+            weights[surface.parts == part].mean(axis=0), (np.sum(surface.parts == part), len(skeleton))), atol=1e-6)
+    assert np.abs(share[surface.parts == 1][0] - share[surface.parts == 0][0]).max() > 0.1
+    # Each vertex's strongest candidate in its part's weighting scores 1 over that strongest.
+    np.testing.assert_allclose(context[..., 2].max(axis=1), 1, atol=1e-6)
 
 
 @requires_shared

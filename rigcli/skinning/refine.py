@@ -1,12 +1,13 @@
 """A learned correction of the bone heat prior (heat.py), run in numpy at rig time.
 
 Each vertex keeps the `CANDIDATES` bones the prior weights most; everything else gets 0, as artists
-weight a vertex to a few bones. One small MLP reads, for each candidate, how the prior weights it and
+weight a vertex to a few bones. A small MLP reads, for each candidate, how the prior weights it and
 how the vertex lies to the bone (distance, place along it, the way its normal faces, the bone's length
 and place in the tree, how the vertex's whole part is weighted), and says how much more or less it
-should weigh: the weights are the softmax over the candidates of
-the prior's log plus that correction, floored as the prior is. With a zero correction they are the
-prior's, so the model only learns where artists differ from bone heat.
+should weigh: the weights are the softmax over the candidates of the prior's log plus that correction.
+A second pass does the same from the first one's weights, also reading how the first weighted the
+vertex's whole connected part, as artists often give a rigid part one bone or one blend. With zero
+corrections the weights are the prior's, so the model only learns where artists differ from bone heat.
 """
 
 from __future__ import annotations
@@ -22,15 +23,21 @@ import scipy.sparse
 from rigcli.models import read_arrays, refiner_path
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.rig import Skeleton
-from rigcli.skinning.heat import THRESHOLD, Solid, Surface, bone_heat, sparse_rows
+from rigcli.skinning.heat import Solid, Surface, bone_heat, sparse_rows
 
 # Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
 CANDIDATES = 6
 FEATURES = 15
 # The feature that says how much of the mesh the vertex's connected part is (0 for a one-part mesh).
 PART_SIZE = 14
-# The prior's weights below this count as this in its log: the heat reaches every bone a little.
+# Features the second pass adds: the first pass's log weight of the candidate, and its mean weight
+# over the vertex's part (absolute, and over the part's strongest candidate's).
+CONTEXT = 3
+# Weights below this count as this in their log: the heat reaches every bone a little.
 FAINTEST = 1e-6
+# Influences below this share of a vertex's strongest are dropped; the refined weights are surer than
+# the prior's, so they keep fainter blends than its floor (heat.THRESHOLD) does.
+FLOOR = 0.03
 
 
 @dataclass
@@ -66,8 +73,7 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
     top = candidates[:, :1]
     # How the vertex's whole connected part is weighted: a rigid piece is often one bone's alone.
     part = surface.parts
-    members = scipy.sparse.csr_matrix((np.ones(vertex_count), (part, np.arange(vertex_count))))
-    part_share = np.asarray(members @ prior)[part] / np.bincount(part)[part][:, None]
+    part_share = part_means(part, prior)
     part_weight = np.take_along_axis(part_share, candidates, axis=1)
 
     features = np.stack([
@@ -90,6 +96,22 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
     return candidates, np.where(real[..., None], features, 0).astype(np.float32), real
 
 
+def context_features(parts: np.ndarray, candidates: np.ndarray, real: np.ndarray, shares: np.ndarray,
+                     joint_count: int) -> np.ndarray:
+    """`(V,K,CONTEXT)` what the second pass reads of the first's `shares` `(V,K)` of each candidate."""
+    part_weights = part_means(parts, on_bones(candidates, real, shares, joint_count))
+    part_share = np.take_along_axis(part_weights, candidates, axis=1) * real
+    context = np.stack([np.log(np.maximum(shares, FAINTEST)), part_share,
+                        part_share / np.maximum(part_share.max(axis=1, keepdims=True), 1e-12)], axis=-1)
+    return np.where(real[..., None], context, 0).astype(np.float32)
+
+
+def part_means(parts: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """`(V,J)` the mean of `weights` `(V,J)` over each vertex's connected part (`parts` `(V,)`)."""
+    members = scipy.sparse.csr_matrix((np.ones(len(parts)), (parts, np.arange(len(parts)))))
+    return np.asarray(members @ weights)[parts] / np.bincount(parts)[parts][:, None]
+
+
 def strongest(prior: np.ndarray, count: int) -> np.ndarray:
     """`(V,count)` the columns of each row's `count` largest, the largest first."""
     order = np.argpartition(-prior, count - 1, axis=1)[:, :count]
@@ -107,16 +129,16 @@ def tree_depths(parents: np.ndarray) -> np.ndarray:
 
 
 class Refiner:
-    """The trained correction (refiner_net.py's `RefinerNet` weights), run in numpy."""
+    """The trained corrections (refiner_net.py's `RefinerNet` weights), run in numpy."""
 
     def __init__(self, weights: Weights, config: RefinerConfig) -> None:
         self.weights, self.config = weights, config
 
-    def corrections(self, features: np.ndarray) -> np.ndarray:
-        """`(V,K)` logit corrections for `candidate_features`'s `(V,K,FEATURES)`."""
+    def corrections(self, name: str, features: np.ndarray) -> np.ndarray:
+        """`(V,K)` pass `name`'s ("first" or "second") logit corrections for its features `(V,K,F)`."""
         w = self.weights
-        hidden = gelu(linear(w, "mlp.0", (features - w["mean"]) / w["std"]))
-        return linear(w, "mlp.2", hidden)[..., 0]
+        hidden = gelu(linear(w, f"{name}.mlp.0", (features - w[f"{name}.mean"]) / w[f"{name}.std"]))
+        return linear(w, f"{name}.mlp.2", hidden)[..., 0]
 
     def __call__(self, vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
                  solid: Solid | None = None) -> np.ndarray:
@@ -124,24 +146,28 @@ class Refiner:
         surface, heads, tails, prior = bone_heat(vertices, faces, skeleton, solid)
         candidates, features, real = candidate_features(surface, heads, tails, skeleton.parents, prior,
                                                         self.config.candidates)
-        weights = refined(prior, candidates, features[..., 1], real, self.corrections(features))
+        first = candidate_shares(features[..., 1], real, self.corrections("first", features))
+        context = context_features(surface.parts, candidates, real, first, len(skeleton))
+        second = candidate_shares(context[..., 0], real,
+                                  self.corrections("second", np.concatenate([features, context], axis=-1)))
+        weights = on_bones(candidates, real, sparse_rows(second, FLOOR), len(skeleton))
         return weights[surface.vertex_of].astype(np.float32)
 
 
-def refined(prior: np.ndarray, candidates: np.ndarray, log_prior: np.ndarray, real: np.ndarray,
-            corrections: np.ndarray) -> np.ndarray:
-    """`(V,J)` weights: `candidate_weights` on each vertex's candidate bones, 0 elsewhere."""
-    weights = np.zeros_like(prior)
-    # Padding repeats the last real candidate with weight 0: written first, so the real one stands.
-    np.put_along_axis(weights, candidates[:, ::-1], candidate_weights(log_prior, real, corrections)[:, ::-1], axis=1)
+def on_bones(candidates: np.ndarray, real: np.ndarray, shares: np.ndarray, joint_count: int) -> np.ndarray:
+    """`(V,J)` weights: `shares` `(V,K)` on each vertex's real candidate bones, 0 elsewhere (padding
+    repeats a real candidate, which must keep its share)."""
+    weights = np.zeros((len(candidates), joint_count))
+    rows = np.broadcast_to(np.arange(len(candidates))[:, None], candidates.shape)
+    weights[rows[real], candidates[real]] = shares[real]
     return weights
 
 
-def candidate_weights(log_prior: np.ndarray, real: np.ndarray, corrections: np.ndarray) -> np.ndarray:
-    """`(V,K)` the softmax over the real candidates of `log_prior + corrections`, floored as the prior."""
-    logits = np.where(real, log_prior + corrections, -np.inf)
+def candidate_shares(log_weights: np.ndarray, real: np.ndarray, corrections: np.ndarray) -> np.ndarray:
+    """`(V,K)` the softmax over the real candidates of `log_weights + corrections`."""
+    logits = np.where(real, log_weights + corrections, -np.inf)
     shares = np.exp(logits - logits.max(axis=1, keepdims=True))
-    return sparse_rows(shares, THRESHOLD)
+    return shares / shares.sum(axis=1, keepdims=True)
 
 
 def load_refiner(path: str | os.PathLike) -> Refiner:

@@ -1,9 +1,10 @@
 """Training the bone heat refiner (refine.py) on a folder of artist rigs (NAME.obj + NAME_rig.txt).
 
 Each rig becomes, once, its welded vertices' candidate features and the artist's weights on those
-candidates, cached in the run folder. Every `HELD_OUT`th rig by sorted name is held out, as
-`benchmarks/skinning_quality.py --every 14` scores them, and validates: the mean over those meshes
-of the average L1 per vertex of the floored weights, beside the prior's.
+candidates, cached in the run folder. The first pass trains on those (in `OUT/first`); then, the first
+frozen, the second on them and the first's `context_features`. Every `HELD_OUT`th rig by sorted name
+is held out, as `benchmarks/skinning_quality.py --every 14` scores them, and validates: the mean over
+those meshes of the average L1 per vertex of the floored weights, beside the prior's.
 """
 
 from __future__ import annotations
@@ -18,20 +19,23 @@ import torch
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.skinning.heat import bone_heat
-from rigcli.skinning.refine import PART_SIZE, RefinerConfig, candidate_features, candidate_weights
+from rigcli.skinning.refine import (FLOOR, PART_SIZE, RefinerConfig, candidate_features, candidate_shares,
+                                    context_features)
+from rigcli.skinning.heat import sparse_rows
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
 
 HELD_OUT = 14
-# Weight of the corrections' mean square in the loss.
-PENALTY = 0.1
+# Weight of the corrections' mean square in the loss, of the first pass and of the second.
+PENALTY = {False: 0.1, True: 0.5}
 
 
 def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
     """One rig's `candidate_features` of its welded vertices, the artist's weights on those
-    candidates (`target`), and how many of the mesh's vertices each welded one stands for."""
+    candidates (`target`), how many of the mesh's vertices each welded one stands for, and what the
+    second pass's context needs: the candidates, the vertices' parts and the count of bones."""
     mesh = load_mesh(obj)
     skeleton, truth = read_rignet(rig, len(mesh.vertices))
     surface, heads, tails, prior = bone_heat(mesh.vertices, mesh.faces, skeleton)
@@ -41,7 +45,8 @@ def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
     first[surface.vertex_of[::-1]] = np.arange(len(mesh.vertices))[::-1]
     target = np.take_along_axis(truth[first].toarray(), candidates, axis=1) * real
     return {"features": features, "target": target.astype(np.float32), "real": real,
-            "count": np.bincount(surface.vertex_of).astype(np.float32)}
+            "count": np.bincount(surface.vertex_of).astype(np.float32), "candidates": candidates,
+            "parts": surface.parts, "joints": len(skeleton)}
 
 
 def cached_examples(folder: Path, names: list[str], cache: Path, count: int, workers: int = 2) -> list[dict]:
@@ -63,23 +68,15 @@ def split(folder: Path, exclude: tuple[str, ...]) -> tuple[list[str], list[str]]
     return [n for n in names if n not in held and not n.startswith(exclude)], held
 
 
-def mean_l1(model: RefinerNet, examples: list[dict]) -> tuple[float, float]:
-    """The refined and the prior's L1 per vertex, each the mean over `examples`' meshes. A candidate
-    set holds all of a vertex's weight, so the artist's weight off it counts in full."""
+def mean_l1(examples: list[dict], shares: list[np.ndarray]) -> float:
+    """The L1 per vertex of the floored `shares` `(V,K)` of each of `examples`, the mean over its
+    meshes. A candidate set holds all of a vertex's weight, so the artist's weight off it counts in full."""
     scores = []
-    for example in examples:
-        features = torch.as_tensor(example["features"])
-        with torch.no_grad():
-            corrections = model(features).numpy()
-        row = []
-        for correction in (corrections, 0 * corrections):
-            weights = candidate_weights(example["features"][..., 1], example["real"], correction)
-            target = example["target"]
-            l1 = np.abs(weights - target).sum(axis=1) + 1 - target.sum(axis=1)
-            row.append((l1 * example["count"]).sum() / example["count"].sum())
-        scores.append(row)
-    refined, prior = np.mean(scores, axis=0)
-    return float(refined), float(prior)
+    for example, share in zip(examples, shares):
+        target = example["target"]
+        l1 = np.abs(sparse_rows(share, FLOOR) - target).sum(axis=1) + 1 - target.sum(axis=1)
+        scores.append((l1 * example["count"]).sum() / example["count"].sum())
+    return float(np.mean(scores))
 
 
 def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: TrainConfig,
@@ -88,7 +85,28 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
     names, held = split(folder, exclude)
     examples = cached_examples(folder, names, out / "cache", model_config.candidates)
     held_out = cached_examples(folder, held, out / "cache", model_config.candidates)
+    model = RefinerNet(model_config)
+    prior = [candidate_shares(e["features"][..., 1], e["real"], 0) for e in held_out]
+    log.info("%d meshes, %d vertices to train on; %d held out; held-out prior L1 %.4f", len(examples),
+             sum(len(e["features"]) for e in examples), len(held_out), mean_l1(held_out, prior))
+    for e in examples + held_out:
+        e["base"] = e["features"][..., 1]
+    train_pass(model, False, examples, held_out, config, out / "first", device, init)
+
+    model.first.requires_grad_(False)
+    for e in examples + held_out:
+        with torch.no_grad():
+            first = candidate_shares(e["base"], e["real"], model(torch.as_tensor(e["features"])).numpy())
+        context = context_features(e["parts"], e["candidates"], e["real"], first, int(e["joints"]))
+        e["features"], e["base"] = np.concatenate([e["features"], context], axis=-1), context[..., 0]
+    return train_pass(model, True, examples, held_out, config, out, device)
+
+
+def train_pass(model: RefinerNet, second: bool, examples: list[dict], held_out: list[dict], config: TrainConfig,
+               out: Path, device: str, init: Path | None = None) -> Path:
+    """Train one pass's corrections of each example's `base` log weights from its `features`."""
     features = torch.as_tensor(np.concatenate([e["features"] for e in examples]))
+    base = torch.as_tensor(np.concatenate([e["base"] for e in examples]))
     target = torch.as_tensor(np.concatenate([e["target"] for e in examples]))
     real = torch.as_tensor(np.concatenate([e["real"] for e in examples]))
     # Each mesh weighs the same within its group, and the one-part and the many-part meshes weigh
@@ -96,29 +114,31 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
     one_part = [bool((e["features"][:, 0, PART_SIZE] == 0).all()) for e in examples]
     group = {True: sum(one_part), False: len(one_part) - sum(one_part)}
     share = torch.as_tensor(np.concatenate([e["count"] / e["count"].sum() / group[one] for e, one in zip(examples, one_part)]))
-
-    model = RefinerNet(model_config)
-    model.mean.copy_(features.mean(dim=(0, 1)))
-    model.std.copy_(features.std(dim=(0, 1)).clamp_min(1e-3))
-    log.info("%d meshes, %d vertices to train on; %d held out", len(examples), len(features), len(held_out))
+    correction = model.second if second else model.first
+    correction.mean.copy_(features.mean(dim=(0, 1)))
+    correction.std.copy_(features.std(dim=(0, 1)).clamp_min(1e-3))
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         rows = torch.multinomial(share, size, replacement=True, generator=generator)
-        return features[rows], target[rows], real[rows]
+        return features[rows], base[rows], target[rows], real[rows]
 
     def objective(model: torch.nn.Module, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
         # The benchmarks' L1, not a cross-entropy: that one blends a vertex's bones where artists
-        # differ. The penalty keeps the prior where the training rigs' artists disagree with it only
-        # by their own habits, which rigs from elsewhere do not share.
-        features, target, real = inputs
-        corrections = model(features)
-        logits = (features[..., 1] + corrections).masked_fill(~real, -torch.inf)
+        # differ. The penalty keeps the weights where the training rigs' artists disagree with them
+        # only by their own habits, which rigs from elsewhere do not share.
+        features, base, target, real = inputs
+        corrections = model(features, second)
+        logits = (base + corrections).masked_fill(~real, -torch.inf)
         l1 = (torch.softmax(logits, dim=1) - target).abs().sum(dim=1).mean()
-        return l1 + PENALTY * (corrections * real).square().mean()
+        return l1 + PENALTY[second] * (corrections * real).square().mean()
 
     def validate(model: torch.nn.Module) -> dict[str, float]:
-        refined, prior = mean_l1(model, held_out)
-        return {"held_out_l1": round(refined, 4), "prior_l1": round(prior, 4)}
+        shares = []
+        for e in held_out:
+            with torch.no_grad():
+                corrections = model(torch.as_tensor(e["features"]), second).numpy()
+            shares.append(candidate_shares(e["base"], e["real"], corrections))
+        return {"held_out_l1": round(mean_l1(held_out, shares), 4)}
 
-    return train(model, {"kind": "refiner", **model_config.to_dict()}, batch, validate, config, out, device,
+    return train(model, {"kind": "refiner", **model.config.to_dict()}, batch, validate, config, out, device,
                  objective, init)
