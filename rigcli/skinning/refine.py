@@ -99,8 +99,10 @@ def candidate_features(surface: Surface, heads: np.ndarray, tails: np.ndarray, p
 def context_features(parts: np.ndarray, candidates: np.ndarray, real: np.ndarray, shares: np.ndarray,
                      joint_count: int) -> np.ndarray:
     """`(V,K,CONTEXT)` what the second pass reads of the first's `shares` `(V,K)` of each candidate."""
-    part_weights = part_means(parts, on_bones(candidates, real, shares, joint_count))
-    part_share = np.take_along_axis(part_weights, candidates, axis=1) * real
+    # Each real candidate's (part, bone) pair, summed over the part: as `part_means`, without the (V,J) weights.
+    pair = parts[:, None] * joint_count + candidates
+    totals = np.bincount(pair[real], shares[real], minlength=(parts.max() + 1) * joint_count)
+    part_share = totals[pair] / np.bincount(parts)[parts][:, None] * real
     context = np.stack([np.log(np.maximum(shares, FAINTEST)), part_share,
                         part_share / np.maximum(part_share.max(axis=1, keepdims=True), 1e-12)], axis=-1)
     return np.where(real[..., None], context, 0).astype(np.float32)
