@@ -6,8 +6,9 @@ how the vertex lies to the bone (distance, place along it, the way its normal fa
 and place in the tree, how the vertex's whole part is weighted), and says how much more or less it
 should weigh: the weights are the softmax over the candidates of the prior's log plus that correction.
 A second pass does the same from the first one's weights, also reading how the first weighted the
-vertex's whole connected part, as artists often give a rigid part one bone or one blend. With zero
-corrections the weights are the prior's, so the model only learns where artists differ from bone heat.
+vertex's whole connected part, as artists often give a rigid part one bone or one blend; its weights
+are floored as the prior's are. With zero corrections the weights are the prior's, so the model only
+learns where artists differ from bone heat.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import scipy.sparse
 from rigcli.models import read_arrays, refiner_path
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.rig import Skeleton
-from rigcli.skinning.heat import Solid, Surface, bone_heat, sparse_rows
+from rigcli.skinning.heat import THRESHOLD, Solid, Surface, bone_heat, sparse_rows
 
 # Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
 CANDIDATES = 6
@@ -35,9 +36,6 @@ PART_SIZE = 14
 CONTEXT = 3
 # Weights below this count as this in their log: the heat reaches every bone a little.
 FAINTEST = 1e-6
-# Influences below this share of a vertex's strongest are dropped; the refined weights are surer than
-# the prior's, so they keep fainter blends than its floor (heat.THRESHOLD) does.
-FLOOR = 0.03
 
 
 @dataclass
@@ -152,7 +150,7 @@ class Refiner:
         context = context_features(surface.parts, candidates, real, first, len(skeleton))
         second = candidate_shares(context[..., 0], real,
                                   self.corrections("second", np.concatenate([features, context], axis=-1)))
-        weights = on_bones(candidates, real, sparse_rows(second, FLOOR), len(skeleton))
+        weights = on_bones(candidates, real, sparse_rows(second, THRESHOLD), len(skeleton))
         return weights[surface.vertex_of].astype(np.float32)
 
 
