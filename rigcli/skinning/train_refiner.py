@@ -4,7 +4,7 @@ Each rig becomes, once, its welded vertices' candidate features and the artist's
 candidates, cached in the run folder. The first pass trains on those (in `OUT/first`); then, the first
 frozen, the second on them and the first's `context_features`. Every `HELD_OUT`th rig by sorted name
 is held out, as `benchmarks/skinning_quality.py --every 14` scores them, and validates: the mean over
-those meshes of the average L1 per vertex of the floored weights, beside the prior's.
+those meshes of the average L1 per vertex of the floored weights (the prior's is logged at the start).
 """
 
 from __future__ import annotations
