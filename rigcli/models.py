@@ -55,6 +55,10 @@ def root_path() -> Path:
     return models_folder() / "root.pt"
 
 
+def landmarks_path() -> Path:
+    return models_folder() / "landmarks.pt"
+
+
 def up_path() -> Path:
     return models_folder() / "up.pt"
 

@@ -1,4 +1,4 @@
-"""`rig-train selector|root|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|root|landmarks|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -16,6 +16,7 @@ from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint, selector_path
 from rigcli.preprocess.up_scorer import UpScorerConfig
+from rigcli.skeleton.landmarks import LandmarkConfig
 from rigcli.skeleton.root import RootConfig
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skinning.refine import RefinerConfig
@@ -103,6 +104,28 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
         model_config = RootConfig(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
     train_root(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
                validation_percent=validation_percent, exclude=exclude_prefix, init=init)
+
+
+@command.command()
+@training_options(batch_size=32)
+@run_folder("runs/landmarks", "the cached examples")
+@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The joint selector whose hidden states it reads [default: the shipped one].")
+@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
+@click.option("--hidden", default=LandmarkConfig.hidden, show_default=True)
+def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
+              exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the humanoid landmark finder (for --template mixamo) on a folder of artist rigs with a MANIFEST.tsv (not shards)."""
+    from rigcli.skeleton.select import load_selector
+    from rigcli.skeleton.train_landmarks import train_landmarks
+
+    joint_selector = load_selector(selector or selector_path())
+    if init is not None:
+        model_config = LandmarkConfig(**read_checkpoint(init, "landmarks")[1])
+    else:
+        model_config = LandmarkConfig(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
+    train_landmarks(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
+                    validation_percent=validation_percent, exclude=exclude_prefix, init=init)
 
 
 @command.command()

@@ -11,7 +11,7 @@ facing the rig's front at the rig's place.
 from __future__ import annotations
 
 import re
-from collections.abc import Container
+from collections.abc import Container, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -34,7 +34,7 @@ LIMB_PARTS = {
     "Shoulder": ("shoulder", "collar", "clavicle"),
     "Arm": ("arm", "upperarm"),
     "ForeArm": ("forearm", "lowerarm", "elbow"),
-    "Hand": ("hand", "wrist"),
+    "Hand": ("hand", "wrist", "palm"),
 }
 CENTRE_PARTS = {"Hips": ("hips", "pelvis"), "Head": ("head",)}
 SIDE_WORDS = {"left": "Left", "l": "Left", "right": "Right", "r": "Right"}
@@ -46,9 +46,16 @@ FEET = tuple(side + part for side in SIDES for part in ("Foot", "ToeBase"))
 
 
 def motion_roles(motion: Motion) -> dict[str, int]:
-    """Mixamo role ("Hips", "LeftForeArm", ...) -> clip joint: the limbs, hips and head by their
-    names, the spine and neck as the joints between (`InputError` when the clip is no humanoid)."""
-    words = [name_words(name) for name in motion.names]
+    """Mixamo role ("Hips", "LeftForeArm", ...) -> clip joint (see `named_roles`)."""
+    return named_roles(motion.names, motion.parents)
+
+
+def named_roles(names: Sequence[str], parents: np.ndarray) -> dict[str, int]:
+    """Mixamo role -> joint of a skeleton whose joints are `names`, parents first: the limbs, hips
+    and head by their names, the spine and neck as the joints between (`InputError` when the
+    names are no humanoid's)."""
+    parents = np.asarray(parents)
+    words = [name_words(name) for name in names]
     collared = {side for side, part in map(side_and_part, words) if side and part in COLLARS}
     roles: dict[str, int] = {}
     for joint, name in enumerate(words):  # parents first: the wrist keeps the hand's role, not a joint below
@@ -56,11 +63,11 @@ def motion_roles(motion: Motion) -> dict[str, int]:
         if role is not None and role not in roles:
             roles[role] = joint
     if "Hips" not in roles:
-        roles["Hips"] = int(np.flatnonzero(motion.parents < 0)[0])
+        roles["Hips"] = int(np.flatnonzero(parents < 0)[0])
     missing = [role for role in NEEDED if role not in roles]
     if missing:
         raise InputError(f"the motion is not a humanoid's: no joint is named as its {', '.join(missing)}")
-    roles.update(trunk_roles(motion.parents, roles))
+    roles.update(trunk_roles(parents, roles))
     return roles
 
 

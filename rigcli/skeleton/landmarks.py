@@ -1,0 +1,79 @@
+"""Where a humanoid's main joints are, and whether it is a humanoid: the landmark finder that places
+Mixamo's skeleton (template.py).
+
+A small learned head over the joint selector's last hidden states (select.py), like the root finder
+(root.py): per landmark a softmax over the curve joints, whose weighted mean plus a short offset
+read from the joints it weighs is the landmark; and from the mean state, how likely the body is a
+humanoid. The selector reads a body at any turn about the vertical, so it cannot tell the
+character's left from its right: each left/right pair is found as two unordered slots, and the
+sides are given afterwards in the mesh's frame, where a humanoid faces +Z with its left at +X.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from rigcli.models import ModelConfig, read_arrays
+from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.skeleton.names import SIDES
+
+CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
+LIMB = ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase")
+# The landmarks in the head's order: the centre, then each limb joint's two slots, Left's first.
+LANDMARKS = CENTRE + tuple(side + part for part in LIMB for side in SIDES)
+PAIRS = np.arange(len(CENTRE), len(LANDMARKS)).reshape(-1, 2)
+
+
+@dataclass
+class LandmarkConfig(ModelConfig):
+    """The landmark finder's sizes (`width`: the selector's, which it reads), and its settings: each
+    offset is at most `offset` along each axis (in the unit cube); a body is a humanoid when its
+    likelihood is at least `threshold`; `selector` is the digest of the selector it reads."""
+
+    hidden: int = 64
+    offset: float = 0.25
+    threshold: float = 0.5
+    selector: str = ""
+
+
+class LandmarkFinder:
+    """The trained landmark finder as `rig` runs it: `LandmarkHead`'s forward pass (train_landmarks.py) in numpy."""
+
+    def __init__(self, config: LandmarkConfig, weights: Weights) -> None:
+        self.config, self.weights = config, weights
+
+    def positions(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """`(L,3)` the `LANDMARKS` of one curve skeleton, pairs in either order, from its joints'
+        selector states `hidden` `(J,width)` and its joints `(J,3)`, in their frame."""
+        weights = self.weights
+        scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden))).T.astype(np.float64)
+        shares = np.exp(scores - scores.max(axis=1, keepdims=True))
+        shares /= shares.sum(axis=1, keepdims=True)
+        pooled = (shares @ hidden).astype(np.float32)
+        offsets = linear(weights, "offset.2", gelu(linear(weights, "offset.0", pooled))).reshape(len(LANDMARKS), -1, 3)
+        own = offsets[np.arange(len(LANDMARKS)), np.arange(len(LANDMARKS))].astype(np.float64)
+        return shares @ joints + self.config.offset * np.tanh(own)
+
+    def humanoid(self, hidden: np.ndarray) -> float:
+        """How likely the body whose curve joints' selector states are `hidden` `(J,width)` is a humanoid."""
+        logit = linear(self.weights, "kind.2", gelu(linear(self.weights, "kind.0", hidden.mean(axis=0))))[0]
+        return float(1 / (1 + np.exp(-float(logit))))
+
+
+def sided(landmarks: np.ndarray) -> dict[str, np.ndarray]:
+    """Role -> position of `positions`' landmarks `(L,3)`, in the mesh's frame: of each pair, the
+    one on the character's left (+X) is the Left one."""
+    landmarks = np.asarray(landmarks, np.float64).copy()
+    for left, right in PAIRS:
+        if landmarks[left, 0] < landmarks[right, 0]:
+            landmarks[[left, right]] = landmarks[[right, left]]
+    return dict(zip(LANDMARKS, landmarks))
+
+
+def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
+    """The landmark finder of a checkpoint, as numpy (config inside; optimizer state ignored)."""
+    weights, config = read_arrays(path, "landmarks")
+    return LandmarkFinder(LandmarkConfig(**config), weights)

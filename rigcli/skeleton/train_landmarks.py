@@ -1,0 +1,179 @@
+"""Training the landmark finder (landmarks.py) on the artist rigs of a folder (OBJ + RigNet `_rig.txt`).
+
+Each rig is a `RigExample` (examples.py), cached in the run folder. A humanoid's landmarks are its
+artist's joints that retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; a
+humanoid whose names do not give the main ones teaches only the humanoid likelihood. Humanoids are
+the rigs MANIFEST.tsv files as such. The landmark loss is the distance from each landmark to the
+artist's joint as a share of the mesh's bounding-box diagonal, each pair in its nearer order.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from rigcli.data.dataset import is_held_out
+from rigcli.errors import InputError, RigcliError
+from rigcli.export.retarget import NEEDED, named_roles
+from rigcli.models import read_checkpoint
+from rigcli.skeleton.examples import TURNS, RigExample, load_rig_examples
+from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS, LandmarkConfig
+from rigcli.skeleton.names import SPINE
+from rigcli.skeleton.select import Selector
+from rigcli.skeleton.selector_net import pad
+from rigcli.training import TrainConfig, train
+
+log = logging.getLogger("rigcli")
+
+SWAPPED = np.arange(len(LANDMARKS))
+SWAPPED[PAIRS] = PAIRS[:, ::-1]
+
+
+class LandmarkHead(nn.Module):
+    """The landmarks `(B,L,3)` of each curve skeleton from its joints' selector states and
+    positions, and the logit `(B,)` that it is a humanoid."""
+
+    def __init__(self, config: LandmarkConfig) -> None:
+        super().__init__()
+        self.config = config
+        count = len(LANDMARKS)
+        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, count))
+        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3 * count))
+        self.kind = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 1))
+
+    def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """`hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
+        count = len(LANDMARKS)
+        scores = self.score(hidden).masked_fill(~mask[..., None], -torch.inf)
+        shares = torch.softmax(scores, dim=1)  # (B,J,L): over the joints
+        pooled = torch.einsum("bjl,bjc->blc", shares, hidden)
+        offsets = self.offset(pooled).reshape(len(hidden), count, count, 3)[:, torch.arange(count), torch.arange(count)]
+        positions = torch.einsum("bjl,bjc->blc", shares, joints) + self.config.offset * torch.tanh(offsets)
+        mean = (hidden * mask[..., None]).sum(dim=1) / mask.sum(dim=1, keepdim=True)
+        return positions, self.kind(mean)[:, 0]
+
+
+def landmark_joints(names: tuple[str, ...], parents: np.ndarray) -> np.ndarray | None:
+    """`(L,)` the artist's joint at each landmark (-1 where none is named), or None when the names
+    do not give a humanoid's main joints. The chest top is the highest spine joint named."""
+    try:
+        roles = named_roles(names, parents)
+    except InputError:
+        return None
+    spine = [roles[name] for name in SPINE if name in roles]
+    if spine:
+        roles["Spine2"] = spine[-1]
+    return np.array([roles.get(landmark, -1) for landmark in LANDMARKS])
+
+
+def humanoid_names(folder: Path) -> set[str]:
+    """The rigs of `folder` that its MANIFEST.tsv files in the category humanoid."""
+    with open(folder / "MANIFEST.tsv", newline="") as manifest:
+        return {row["name"] for row in csv.DictReader(manifest, delimiter="\t") if row["category"] == "humanoid"}
+
+
+def targets(examples: list[RigExample], humanoids: set[str]) -> list[np.ndarray | None]:
+    """Each example's `landmark_joints`, None for a non-humanoid or one whose names do not map."""
+    return [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
+
+
+def make_batch(examples: list[RigExample], joints: list[np.ndarray | None], humanoids: set[str]):
+    """A function drawing `(hidden, joints, target, known, per_diagonal, humanoid, mask)` batches,
+    each rig at one of its turns: half of them humanoids with landmarks, half any rig."""
+    landmarked = [i for i, j in enumerate(joints) if j is not None]
+
+    def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
+        half = size // 2
+        chosen = [landmarked[i] for i in torch.randint(len(landmarked), (half,), generator=generator).tolist()]
+        chosen += torch.randint(len(examples), (size - half,), generator=generator).tolist()
+        turns = torch.randint(TURNS, (size,), generator=generator).tolist()
+        picked = [(examples[i], joints[i], t) for i, t in zip(chosen, turns)]
+        hidden, positions, mask = pad([[e.hidden[t] for e, _, t in picked], [e.joints[t] for e, _, t in picked]])
+        known = np.array([j >= 0 if j is not None else np.zeros(len(LANDMARKS), bool) for _, j, _ in picked])
+        target = np.array([e.artist[t][np.maximum(j, 0)] if j is not None else np.zeros((len(LANDMARKS), 3), np.float32)
+                           for e, j, t in picked])
+        return (hidden, positions, torch.as_tensor(target), torch.as_tensor(known),
+                torch.tensor([e.per_diagonal for e, _, _ in picked]),
+                torch.tensor([float(e.name in humanoids) for e, _, _ in picked]), mask)
+
+    return batch
+
+
+def landmark_distances(found: torch.Tensor, target: torch.Tensor, known: torch.Tensor,
+                       per_diagonal: torch.Tensor) -> torch.Tensor:
+    """`(B,L)` each known landmark's distance to the artist's joint as a share of the diagonal (0
+    where unknown), each pair in whichever order brings it nearer."""
+    straight = (found - target).norm(dim=-1) * known
+    crossed = (found[:, torch.as_tensor(SWAPPED)] - target).norm(dim=-1) * known
+    pairs = torch.as_tensor(PAIRS)
+    keep = (straight[:, pairs].sum(-1) <= crossed[:, pairs].sum(-1))[..., None]
+    distances = straight.clone()
+    distances[:, pairs] = torch.where(keep, straight[:, pairs], crossed[:, pairs])
+    return distances * per_diagonal[:, None]
+
+
+def landmark_loss(model: LandmarkHead, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
+    """The mean distance of the known landmarks, plus the humanoid classification's cross-entropy."""
+    hidden, joints, target, known, per_diagonal, humanoid, mask = inputs
+    found, logit = model(hidden, joints, mask)
+    distances = landmark_distances(found, target, known, per_diagonal)
+    return distances.sum() / known.sum().clamp(min=1) + nn.functional.binary_cross_entropy_with_logits(logit, humanoid)
+
+
+def validation(examples: list[RigExample], joints: list[np.ndarray | None], humanoids: set[str]):
+    """Unturned: the mean landmark distance over the held-out humanoids with landmarks, the share
+    of the main (retargeting's needed) landmarks within 5% of the diagonal, and the rigs classified right."""
+    main = torch.tensor([landmark in ("Hips", "Head", *NEEDED) for landmark in LANDMARKS])
+
+    def validate(model: LandmarkHead) -> dict[str, float]:
+        device = next(model.parameters()).device
+        distances, right = [], 0
+        with torch.no_grad():
+            for e, j in zip(examples, joints):
+                found, logit = model(*(t.to(device) for t in pad([[e.hidden[0]], [e.joints[0]]])))
+                right += int((logit.item() > 0) == (e.name in humanoids))
+                if j is not None:
+                    known = torch.as_tensor(j >= 0)[None]
+                    d = landmark_distances(found.cpu(), torch.as_tensor(e.artist[0][np.maximum(j, 0)])[None], known,
+                                           torch.tensor([e.per_diagonal]))[0]
+                    distances.append(d[known[0] & main].numpy())
+        flat = np.concatenate(distances) if distances else np.zeros(0)
+        return {"landmarks": float(flat.mean()) if len(flat) else 0.0, "within_5%": float((flat <= 0.05).mean()) if len(flat) else 0.0,
+                "humanoids": len(distances), "classified": right, "of": len(examples)}
+
+    return validate
+
+
+def train_landmarks(folder: Path, selector: Selector, out: Path, model_config: LandmarkConfig, config: TrainConfig,
+                    device: str = "cpu", validation_percent: int = 20, exclude: tuple[str, ...] = (),
+                    init: Path | None = None) -> Path:
+    """Train on the rigs of `folder` but those whose name starts with an `exclude` prefix and the
+    `validation_percent` held out as the selector's were; returns the last checkpoint."""
+    out.mkdir(parents=True, exist_ok=True)
+    humanoids = humanoid_names(folder)
+    examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
+    held_out = [e for e in examples if is_held_out(e.name, validation_percent)]
+    training = [e for e in examples if not is_held_out(e.name, validation_percent)]
+    joints = targets(training, humanoids)
+    if not any(j is not None for j in joints):
+        raise RigcliError(f"no humanoid under {folder} has joint names that give its landmarks")
+    log.info("%d rigs to train on (%d humanoids with landmarks), %d held out", len(training),
+             sum(j is not None for j in joints), len(held_out))
+    torch.manual_seed(config.seed)
+    return train(LandmarkHead(model_config), {"kind": "landmarks", **model_config.to_dict()},
+                 make_batch(training, joints, humanoids), validation(held_out, targets(held_out, humanoids), humanoids),
+                 config, out, device, objective=landmark_loss, init=init)
+
+
+def load_landmark_head(path: str | os.PathLike) -> LandmarkHead:
+    """The landmark finder of a checkpoint as a torch module."""
+    weights, config = read_checkpoint(path, "landmarks")
+    model = LandmarkHead(LandmarkConfig(**config))
+    model.load_state_dict(weights)
+    return model.eval()
