@@ -4,6 +4,7 @@ those load numpy, trimesh and torch, and `rig --help` should not wait for them."
 UPS = ("y", "auto", "z", "x", "-y", "-z", "-x")
 GENERATORS = ("learned", "geometric")
 NAMINGS = ("generic", "mixamo")
+TEMPLATES = ("none", "mixamo", "auto")
 ORDERINGS = ("spatial", "hier")
 # The mesh files an input may be, by suffix.
 SUPPORTED_EXTENSIONS = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".fbx")

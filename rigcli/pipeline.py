@@ -18,7 +18,7 @@ from rigcli.io.atomic import all_or_none
 from rigcli.io.bvh import Motion
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet, write_rignet
-from rigcli.models import root_path, selector_path, up_path
+from rigcli.models import landmarks_path, root_path, selector_path, up_path
 from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Rig, Skeleton
@@ -30,6 +30,7 @@ from rigcli.stages import stage
 
 if TYPE_CHECKING:
     from rigcli.preprocess.up_scorer import UpScorer
+    from rigcli.skeleton.landmarks import LandmarkFinder
     from rigcli.skeleton.root import RootFinder
     from rigcli.skeleton.select import Selector
 
@@ -47,7 +48,9 @@ class Rigger:
     generator: str = "learned"
     naming: str = "generic"
     up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
+    template: str = "none"  # "mixamo": Mixamo's skeleton placed by the landmark finder; "auto": on humanoids
     selector_checkpoint: Path | None = None
+    landmarks_checkpoint: Path | None = None
 
     def rig_file(
         self, source: Path, outputs: Sequence[Path] = (), skeleton: Path | None = None, motion: Motion | None = None,
@@ -106,13 +109,16 @@ class Rigger:
 
     def skeleton(self, mesh: Mesh, given: Skeleton | None = None, prepared: Prepared | None = None) -> Skeleton:
         """The skeleton of `mesh` (turned by `upright`), in its frame, its joints named as `naming`
-        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else one generated
-        (from `prepared`, the mesh's, where it is made already)."""
+        asks: `given` (in the input's frame), once it is seen to fit the mesh, or else the
+        `template` where it applies, or else one generated (from `prepared`, the mesh's, where it
+        is made already)."""
         if given is not None:
             given = given.rotated(mesh.turn)
             check_overlap(mesh, given)
             return name_joints(given, self.naming)
-        return name_joints(self.generated_skeleton(prepared or Prepared(mesh)), self.naming)
+        prepared = prepared or Prepared(mesh)
+        template = self.template_skeleton(prepared) if self.template != "none" else None
+        return template if template is not None else name_joints(self.generated_skeleton(prepared), self.naming)
 
     def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
         """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where the
@@ -149,6 +155,38 @@ class Rigger:
         points = prepared.points(selector.config.points, self.seed)
         with stage("skeleton"):
             return ordered(learned_skeleton(mesh, selector, self.seed, points, solid, self.root_finder), self.ordering)
+
+    def template_skeleton(self, prepared: Prepared) -> Skeleton | None:
+        """Mixamo's skeleton of the prepared mesh, placed by the landmark finder; with `template`
+        "auto" only where the finder takes the mesh for a humanoid (else None)."""
+        from rigcli.skeleton.geometric import RESOLUTION
+        from rigcli.skeleton.template import humanoid_states, placed_template
+
+        mesh, selector, finder = prepared.mesh, self.joint_selector, self.landmark_finder
+        points = prepared.points(selector.config.points, self.seed)
+        with stage("skeleton"):
+            hidden, joints, cube = humanoid_states(mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
+            if self.template == "auto":
+                likelihood = finder.humanoid(hidden)
+                if likelihood < finder.config.threshold:
+                    log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
+                    return None
+                log.info("template: mixamo (a humanoid at %.2f)", likelihood)
+            return placed_template(mesh, finder, hidden, joints, cube)
+
+    @cached_property
+    def landmark_finder(self) -> LandmarkFinder:
+        path = self.landmarks_checkpoint or landmarks_path()
+        if not path.is_file():
+            raise ModelMissing(f"no landmark model is installed ({path} is missing); use --template none")
+        with stage("loading models"):
+            from rigcli.skeleton.landmarks import load_landmark_finder
+
+            finder = load_landmark_finder(path)
+        if finder.config.selector != self.joint_selector.digest():
+            raise RigcliError(f"{path} was trained on another joint selector than "
+                              f"{self.selector_checkpoint or selector_path()}: use --template none")
+        return finder
 
     @cached_property
     def joint_selector(self) -> Selector:

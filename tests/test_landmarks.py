@@ -3,11 +3,31 @@ it learns from, sides, and the template skeleton on real humanoids."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
+import pygltflib
+import pytest
 import torch
 
+from conftest import RIGGED, SHARED, requires_shared
+from rigcli.io.mesh import load_mesh
+from rigcli.models import landmarks_path
+from rigcli.pipeline import Rigger
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, sided
+from rigcli.skeleton.names import SIDES, humanoid_roles
+from rigcli.skeleton.template import ROLES, mixamo_skeleton
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
+
+# Mixamo's skeleton without fingers, as its rigs name and join it.
+MIXAMO = tuple("mixamorig:" + name for name in (
+    "Hips", "Spine", "Spine1", "Spine2", "Neck", "Head", "HeadTop_End",
+    "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "RightShoulder", "RightArm", "RightForeArm", "RightHand",
+    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToe_End",
+    "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "RightToe_End"))
+MIXAMO_PARENTS = [-1, 0, 1, 2, 3, 4, 5, 3, 7, 8, 9, 3, 11, 12, 13, 0, 15, 16, 17, 18, 0, 20, 21, 22, 23]
 
 
 def test_rig_runs_the_landmark_head_in_numpy_as_torch_runs_it() -> None:
@@ -44,3 +64,58 @@ def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine
     assert joints["LeftHand"] == 14 and joints["RightForeArm"] == 17 and joints["LeftShoulder"] == 11
     assert joints["LeftToeBase"] == -1
     assert landmark_joints(("root", "a", "b"), np.array([-1, 0, 1])) is None
+
+
+def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:
+    landmarks = {"Hips": [0, 1.0, 0], "Spine2": [0, 1.4, 0], "Neck": [0, 1.5, 0], "Head": [0, 1.6, 0]}
+    for side, sign in SIDES.items():
+        arm = [[0.05, 1.45, 0], [0.15, 1.45, 0], [0.4, 1.45, 0], [0.65, 1.45, 0]]
+        leg = [[0.1, 0.95, 0], [0.1, 0.5, 0], [0.1, 0.1, 0], [0.1, 0.02, 0.1]]
+        for part, at in zip(("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase"), arm + leg):
+            landmarks[side + part] = np.array([sign * at[0], at[1], at[2]])
+    landmarks = {role: np.asarray(at, float) for role, at in landmarks.items()}
+    vertices = np.array([[0, 1.75, 0], [0.1, 0.0, 0.18], [-0.1, 0.0, 0.18], [0.6, 2.0, 0]])
+    skeleton = mixamo_skeleton(landmarks, vertices)
+    assert skeleton.names == MIXAMO and list(skeleton.parents) == MIXAMO_PARENTS
+    at = dict(zip(ROLES, skeleton.joints))
+    assert np.allclose(at["HeadTop_End"], [0, 1.75, 0])  # not the raised hand's vertex beside it
+    assert np.allclose(at["LeftToe_End"], [0.1, 0.02, 0.18]) and np.allclose(at["Spine1"], [0, 1.0 + 0.8 / 3, 0])
+    assert humanoid_roles(skeleton.joints, skeleton.parents) is not None
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("name", ["khronos_CesiumMan", "quaternius_Female_Casual"])
+def test_the_template_on_a_real_humanoid_is_mixamos_skeleton_with_its_left_at_plus_x(name: str) -> None:
+    mesh = load_mesh(RIGGED / f"{name}.obj")
+    skeleton = Rigger(template="mixamo").skeleton(mesh)
+    assert skeleton.names == MIXAMO and list(skeleton.parents) == MIXAMO_PARENTS
+    at = dict(zip(ROLES, skeleton.joints))
+    height = float(np.ptp(mesh.vertices[:, 1]))
+    assert at["LeftHand"][0] > at["Hips"][0] > at["RightHand"][0]
+    assert at["Head"][1] > at["Spine2"][1] > at["Hips"][1] > at["LeftLeg"][1] > at["LeftFoot"][1]
+    assert at["HeadTop_End"][1] <= mesh.vertices[:, 1].max() + 1e-9 and at["HeadTop_End"][1] > at["Head"][1]
+    assert abs(at["LeftUpLeg"][1] - at["RightUpLeg"][1]) < 0.05 * height
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_auto_takes_a_humanoid_for_one_and_a_fox_for_none() -> None:
+    assert Rigger(template="auto").skeleton(load_mesh(RIGGED / "quaternius_Male_Casual.obj")).names == MIXAMO
+    assert Rigger(template="auto").skeleton(load_mesh(RIGGED / "khronos_Fox.obj")).names[0] != MIXAMO[0]
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_rig_template_mixamo_with_the_walk_writes_a_glb_whose_clip_moves_mixamos_joints(tmp_path: Path) -> None:
+    out = tmp_path / "man.glb"
+    result = subprocess.run([sys.executable, "-m", "rigcli.cli.rig", str(RIGGED / "khronos_CesiumMan.obj"),
+                             "--template", "mixamo", "--motion", str(SHARED / "data" / "motion" / "cmu_131_01_walk.bvh"),
+                             "-o", str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    gltf = pygltflib.GLTF2().load(str(out))
+    (animation,) = gltf.animations
+    moved = {gltf.nodes[channel.target.node].name for channel in animation.channels}
+    assert {"mixamorig:Hips", "mixamorig:LeftForeArm", "mixamorig:RightLeg", "mixamorig:Spine1"} <= moved
+    assert {node.name for node in gltf.nodes} >= set(MIXAMO)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from rigcli.choices import NAMINGS, SUFFIXES
+from rigcli.choices import NAMINGS, SUFFIXES, TEMPLATES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
@@ -35,13 +35,16 @@ log = logging.getLogger("rigcli")
                    "(.glb, .gltf and .fbx outputs).")
 @click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
+@click.option("--template", type=click.Choice(TEMPLATES), default="none", show_default=True,
+              help="mixamo: Mixamo's humanoid skeleton (mixamorig:Hips, ...), placed by the landmark model; "
+                   "auto: that on a humanoid, else the generated skeleton.")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @rigger_options
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
             up: str, ordering: str, seed: int, generator: str, max_influences: int, demo_animation: bool, naming: str,
-            preview: Path | None, motion_path: Path | None, quiet: bool) -> int:
+            template: str, preview: Path | None, motion_path: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.
     from rigcli.cli.progress import stage_display
@@ -77,7 +80,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     if option and not any(path.name.lower().endswith(ANIMATED) for path in outputs):
         log.warning("%s: only .glb, .gltf and .fbx outputs carry the clip", option)
     start = time.perf_counter()
-    rigger = Rigger(ordering, seed, generator, naming, up)
+    rigger = Rigger(ordering, seed, generator, naming, up, template=template)
     with stage_display(quiet):
         try:
             rig = rigger.rig_file(input_path, outputs, skeleton, motion, skeleton_only=skeleton_only, preview=preview,

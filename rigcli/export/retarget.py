@@ -21,7 +21,7 @@ from rigcli.export.animation import Clip
 from rigcli.geometry import unit
 from rigcli.io.bvh import Motion, forward_kinematics
 from rigcli.rig import Skeleton
-from rigcli.skeleton.names import SIDES, humanoid_roles, spine_roles
+from rigcli.skeleton.names import PREFIX, SIDES, humanoid_roles, spine_roles
 
 FPS = 30.0
 # The words naming each limb joint, in the naming styles of CMU (Motionbuilder and 3dsMax), Mixamo,
@@ -132,7 +132,7 @@ def ancestors(parents: np.ndarray, joint: int) -> set[int]:
 def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
     """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`, named as the motion;
     `RigcliError` when the skeleton is not a humanoid's, `InputError` when the motion is not."""
-    rig_roles = humanoid_roles(skeleton.joints, skeleton.parents)
+    rig_roles = skeleton_roles(skeleton)
     if rig_roles is None:
         raise RigcliError("--motion needs a humanoid, and the skeleton is not one (Y up, facing +Z)")
     sources = motion_roles(motion)
@@ -166,6 +166,14 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
     translations = np.tile(skeleton.joints - parent_positions, (len(times), 1, 1))
     translations[:, targets["Hips"]] += hips_travel(positions, rest, sources, skeleton.joints, targets, heading)
     return Clip(motion.name, times, continuous(quaternions), translations, fps)
+
+
+def skeleton_roles(skeleton: Skeleton) -> dict[int, str] | None:
+    """Joint -> Mixamo role of a humanoid rig: as its names say where it has Mixamo's (the template,
+    a Mixamo rig), else as its shape says (names.py); None when it is no humanoid."""
+    if PREFIX + "Hips" in skeleton.names:
+        return {j: name[len(PREFIX):] for j, name in enumerate(skeleton.names) if name.startswith(PREFIX)}
+    return humanoid_roles(skeleton.joints, skeleton.parents)
 
 
 def resampled(motion: Motion, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,106 @@
+"""Humanoid landmarks: how near `rig --template mixamo` and the generated skeleton with `--names mixamo`
+put a humanoid's 15 main joints to the artist's.
+
+    python benchmarks/landmarks.py [--data ../shared/data/rigged] [--held-out 20 --exclude-prefix mt_]
+                                   [--landmarks weights/landmarks.pt] [--json out.json]
+
+On every humanoid of the folder (MANIFEST.tsv's category): per method, the mean and the worst
+distance, as a share of the mesh's bounding-box diagonal, of the hips, the chest's top, neck, head,
+both shoulders (the upper arms' heads), elbows, wrists, hips' leg joints, knees and ankles to the
+artist's joints of the same roles. The artist's roles come from the joint names as retargeting
+reads them (rigcli.export.retarget), or, where the names give none, from the skeleton's shape
+(rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from rigcli.data.dataset import is_held_out
+from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
+from rigcli.models import landmarks_path
+from rigcli.pipeline import Rigger
+from rigcli.rig import Skeleton
+from rigcli.skeleton.landmarks import LANDMARKS
+from rigcli.skeleton.names import PREFIX, SIDES, SPINE, humanoid_roles
+from rigcli.skeleton.train_landmarks import humanoid_names, landmark_joints
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+MAIN = ("Hips", "Spine2", "Neck", "Head", *(side + part for part in ("Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot")
+                                             for side in SIDES))
+METHODS = {"template mixamo": {"template": "mixamo"}, "generated + names mixamo": {"naming": "mixamo"}}
+
+
+def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
+    """Role -> the artist's joint position, and whether the names or the shape gave the roles."""
+    joints = landmark_joints(truth.names, truth.parents)
+    if joints is not None:
+        return {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0}, "names"
+    roles = humanoid_roles(truth.joints, truth.parents) or {}
+    return named_positions(truth.joints, [PREFIX + roles.get(j, "") for j in range(len(truth))]), "shape"
+
+
+def named_positions(joints: np.ndarray, names) -> dict[str, np.ndarray]:
+    """Role -> position of the joints named `mixamorig:<role>`; the chest's top is the highest spine joint named."""
+    found = {name[len(PREFIX):]: joints[j] for j, name in enumerate(names) if name.startswith(PREFIX) and len(name) > len(PREFIX)}
+    spine = [found[role] for role in SPINE if role in found]
+    if spine:
+        found["Spine2"] = spine[-1]
+    return found
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
+    parser.add_argument("--landmarks", type=Path, default=landmarks_path(), help="the landmark finder's checkpoint")
+    parser.add_argument("--held-out", type=int, metavar="PERCENT", help="only the rigs training holds out at this percent")
+    parser.add_argument("--exclude-prefix", nargs="+", default=[], help="leave out the models whose name starts so")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+
+    riggers = {method: Rigger(landmarks_checkpoint=args.landmarks, **settings) for method, settings in METHODS.items()}
+    table = Table(title=f"humanoid landmarks on {args.data} (distance / bounding-box diagonal)")
+    for column in ("model", "artist roles", *(f"{m} {k}" for m in METHODS for k in ("mean", "worst", "missing")), "s"):
+        table.add_column(column, justify="left" if column in ("model", "artist roles") else "right")
+    results: dict[str, dict] = {}
+    for name in sorted(humanoid_names(args.data)):
+        if name.startswith(tuple(args.exclude_prefix)) or (args.held_out is not None and not is_held_out(name, args.held_out)):
+            continue
+        mesh = load_mesh(args.data / f"{name}.obj")
+        truth, _ = read_rignet(args.data / f"{name}_rig.txt", len(mesh.vertices))
+        artist, source = artist_landmarks(truth)
+        diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+        row, seconds = {"artist": source}, 0.0
+        for method, rigger in riggers.items():
+            start = time.perf_counter()
+            skeleton = rigger.skeleton(mesh)
+            seconds += time.perf_counter() - start
+            found = named_positions(skeleton.joints, skeleton.names)
+            scored = [role for role in MAIN if role in artist]
+            distances = {role: float(np.linalg.norm(found[role] - artist[role])) / diagonal for role in scored if role in found}
+            row[method] = {"distances": distances, "missing": [role for role in scored if role not in found],
+                           "mean": float(np.mean(list(distances.values()))) if distances else float("nan"),
+                           "worst": max(distances.values(), default=float("nan"))}
+        results[name] = row
+        table.add_row(name, source, *(cell for m in METHODS for cell in (
+            f"{100 * row[m]['mean']:.1f}%", f"{100 * row[m]['worst']:.1f}%", str(len(row[m]["missing"])))), f"{seconds:.1f}")
+    if results:
+        table.add_row("all", "", *(cell for m in METHODS for cell in (
+            f"{100 * np.nanmean([r[m]['mean'] for r in results.values()]):.1f}%",
+            f"{100 * np.nanmax([r[m]['worst'] for r in results.values()]):.1f}%",
+            str(sum(len(r[m]["missing"]) for r in results.values())))), "")
+    Console().print(table)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
