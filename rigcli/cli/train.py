@@ -84,48 +84,62 @@ def selector(data: Path, out: Path, device: str, width: int, layers: int, valida
                    validation_percent=validation_percent, exclude=exclude_prefix, init=init)
 
 
-@command.command()
-@training_options(batch_size=32)
-@run_folder("runs/root", "the cached examples")
-@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="The joint selector whose hidden states it reads [default: the shipped one].")
-@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
-@click.option("--hidden", default=RootConfig.hidden, show_default=True)
-def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
-         exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
-    """Train the root finder on the artist rigs of a folder of OBJs with RigNet `_rig.txt` files (not shards)."""
+def head_options(default_hidden: int) -> Callable[[Callable], Callable]:
+    """The options of a trainer of a head over the joint selector's hidden states."""
+    options = [
+        click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                     help="The joint selector whose hidden states it reads [default: the shipped one]."),
+        click.option("--validation-percent", default=20, show_default=True,
+                     help="Rigs held out to validate on, as the selector's."),
+        click.option("--hidden", default=default_hidden, show_default=True),
+    ]
+
+    def decorate(command: Callable) -> Callable:
+        for option in reversed(options):
+            command = option(command)
+        return command
+
+    return decorate
+
+
+def head_setup(config_class: type, kind: str, selector: Path | None, init: Path | None, hidden: int):
+    """The joint selector a head reads (the shipped one unless `selector`) and the head's config:
+    `init`'s, or a new one of `hidden` width tied to that selector."""
     from rigcli.skeleton.select import load_selector
-    from rigcli.skeleton.train_root import train_root
 
     joint_selector = load_selector(selector or selector_path())
     if init is not None:
-        model_config = RootConfig(**read_checkpoint(init, "root")[1])
-    else:
-        model_config = RootConfig(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
+        return joint_selector, config_class(**read_checkpoint(init, kind)[1])
+    return joint_selector, config_class(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
+
+
+@command.command()
+@training_options(batch_size=32)
+@run_folder("runs/root", "the cached examples")
+@head_options(RootConfig.hidden)
+def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
+         exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the root finder on the artist rigs of a folder of OBJs with RigNet `_rig.txt` files (not shards)."""
+    from rigcli.skeleton.train_root import train_root
+
+    joint_selector, model_config = head_setup(RootConfig, "root", selector, init, hidden)
     train_root(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
                validation_percent=validation_percent, exclude=exclude_prefix, init=init)
 
 
 @command.command()
 @training_options(batch_size=32)
-@run_folder("runs/landmarks", "the cached examples")
-@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="The joint selector whose hidden states it reads [default: the shipped one].")
-@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
-@click.option("--hidden", default=LandmarkConfig.hidden, show_default=True)
+@run_folder("runs/landmarks", "the cached examples and procedural humanoids")
+@head_options(LandmarkConfig.hidden)
+@click.option("--synth", default=0, show_default=True, help="Procedural humanoids added.")
 def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
-              exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
-    """Train the humanoid landmark finder (for --template mixamo) on a folder of artist rigs with a MANIFEST.tsv (not shards)."""
-    from rigcli.skeleton.select import load_selector
+              synth: int, exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the humanoid landmark finder (--template mixamo) on the artist rigs of a folder with a MANIFEST.tsv (not shards)."""
     from rigcli.skeleton.train_landmarks import train_landmarks
 
-    joint_selector = load_selector(selector or selector_path())
-    if init is not None:
-        model_config = LandmarkConfig(**read_checkpoint(init, "landmarks")[1])
-    else:
-        model_config = LandmarkConfig(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
+    joint_selector, model_config = head_setup(LandmarkConfig, "landmarks", selector, init, hidden)
     train_landmarks(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
-                    validation_percent=validation_percent, exclude=exclude_prefix, init=init)
+                    validation_percent=validation_percent, exclude=exclude_prefix, init=init, synth=synth)
 
 
 @command.command()

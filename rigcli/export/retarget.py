@@ -36,7 +36,7 @@ LIMB_PARTS = {
     "ForeArm": ("forearm", "lowerarm", "elbow"),
     "Hand": ("hand", "wrist", "palm"),
 }
-CENTRE_PARTS = {"Hips": ("hips", "pelvis"), "Head": ("head",)}
+CENTRE_PARTS = {"Hips": ("hips", "pelvis", "hip"), "Head": ("head",)}
 SIDE_WORDS = {"left": "Left", "l": "Left", "right": "Right", "r": "Right"}
 COLLARS = ("collar", "clavicle")
 NEEDED = ("Hips", "Head", *(side + part for side in SIDES for part in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm")))

@@ -18,6 +18,7 @@ from rigcli.eval.skeleton import animator_root
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.prepared import Prepared
+from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
 from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.geometric import RESOLUTION
@@ -50,6 +51,11 @@ def rig_example(selector: Selector, folder: Path, name: str) -> RigExample:
     """The rig `name` of `folder` as the pipeline would see it (rigcli.pipeline.Rigger)."""
     mesh = load_mesh(folder / f"{name}.obj")
     truth, weights = read_rignet(folder / f"{name}_rig.txt", len(mesh.vertices))
+    return example_of(selector, mesh, truth, weights, name)
+
+
+def example_of(selector: Selector, mesh: Mesh, truth: Skeleton, weights: np.ndarray, name: str) -> RigExample:
+    """The rig of `mesh` to the artist's skeleton `truth` with skinning `weights` `(V,K)` as the pipeline would see it."""
     prepared = Prepared(mesh)
     points = prepared.points(selector.config.points, 0)
     cloud, curve, cube = selector_inputs(prepared.mesh, selector.config.points, 0, points, prepared.solid(RESOLUTION))

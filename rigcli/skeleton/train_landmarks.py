@@ -1,9 +1,10 @@
 """Training the landmark finder (landmarks.py) on the artist rigs of a folder (OBJ + RigNet `_rig.txt`).
 
-Each rig is a `RigExample` (examples.py), cached in the run folder. A humanoid's landmarks are its
-artist's joints that retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; a
-humanoid whose names do not give the main ones teaches only the humanoid likelihood. Humanoids are
-the rigs MANIFEST.tsv files as such. The landmark loss is the distance from each landmark to the
+Each rig is a `RigExample` (examples.py), cached in the run folder, and so are procedural humanoids
+(rigcli.data.synth.humanoid) added to them. A humanoid's landmarks are its skeleton's joints that
+retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; an artist's humanoid whose
+names do not give the main ones teaches only the humanoid likelihood. Humanoids are the rigs
+MANIFEST.tsv files as such, and the procedural ones. The landmark loss is the distance from each landmark to the
 artist's joint as a share of the mesh's bounding-box diagonal, each pair in its nearer order.
 """
 
@@ -19,11 +20,13 @@ import torch
 import torch.nn as nn
 
 from rigcli.data.dataset import is_held_out
+from rigcli.data.synth.draft import finish
+from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.retarget import NEEDED, named_roles
 from rigcli.models import read_checkpoint
-from rigcli.skeleton.examples import TURNS, RigExample, load_rig_examples
-from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS, LandmarkConfig
+from rigcli.skeleton.examples import TURNS, RigExample, example_of, load_rig_examples
+from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
 from rigcli.skeleton.names import SPINE
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
@@ -81,6 +84,28 @@ def humanoid_names(folder: Path) -> set[str]:
 def targets(examples: list[RigExample], humanoids: set[str]) -> list[np.ndarray | None]:
     """Each example's `landmark_joints`, None for a non-humanoid or one whose names do not map."""
     return [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
+
+
+def synth_examples(selector: Selector, count: int, cache: Path) -> list[RigExample]:
+    """`count` procedural humanoids whose joint names give their landmarks (those with clavicles:
+    the others name the upper arm a shoulder, as CMU names the clavicle), upright at random turns,
+    read from `cache` or made and added there."""
+    examples = torch.load(cache, weights_only=False) if cache.exists() else {}
+    seed = 0
+    while len(examples) < count:
+        rng = np.random.default_rng(seed)
+        draft = sample_humanoid(rng)
+        if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
+            rig = finish(draft, rng, seed, upright=1.0).rig
+            name = f"synth_humanoid_{seed}"
+            if name not in examples:
+                examples[name] = example_of(selector, rig.mesh, rig.skeleton, rig.weights, name)
+                if len(examples) % 50 == 0:
+                    log.info("made %d of %d procedural humanoids", len(examples), count)
+                    torch.save(examples, cache)
+        seed += 1
+    torch.save(examples, cache)
+    return list(examples.values())[:count]
 
 
 def make_batch(examples: list[RigExample], joints: list[np.ndarray | None], humanoids: set[str]):
@@ -152,14 +177,17 @@ def validation(examples: list[RigExample], joints: list[np.ndarray | None], huma
 
 def train_landmarks(folder: Path, selector: Selector, out: Path, model_config: LandmarkConfig, config: TrainConfig,
                     device: str = "cpu", validation_percent: int = 20, exclude: tuple[str, ...] = (),
-                    init: Path | None = None) -> Path:
+                    init: Path | None = None, synth: int = 0) -> Path:
     """Train on the rigs of `folder` but those whose name starts with an `exclude` prefix and the
-    `validation_percent` held out as the selector's were; returns the last checkpoint."""
+    `validation_percent` held out as the selector's were, and on `synth` procedural humanoids;
+    returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
-    humanoids = humanoid_names(folder)
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
     held_out = [e for e in examples if is_held_out(e.name, validation_percent)]
     training = [e for e in examples if not is_held_out(e.name, validation_percent)]
+    procedural = synth_examples(selector, synth, out / "synth.pt") if synth else []
+    training += procedural
+    humanoids = humanoid_names(folder) | {e.name for e in procedural}
     joints = targets(training, humanoids)
     if not any(j is not None for j in joints):
         raise RigcliError(f"no humanoid under {folder} has joint names that give its landmarks")
