@@ -10,6 +10,8 @@ both shoulders (the upper arms' heads), elbows, wrists, hips' leg joints, knees 
 artist's joints of the same roles. The artist's roles come from the joint names as retargeting
 reads them (rigcli.export.retarget), or, where the names give none, from the skeleton's shape
 (rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
+Mixamo's Left is the character's, at +X as it faces +Z; an artist whose Left is at -X (the viewer's
+left, `godot_platformer_player`) has its sides swapped first ("mirrored").
 """
 
 from __future__ import annotations
@@ -40,12 +42,26 @@ METHODS = {"template mixamo": {"template": "mixamo"}, "generated + names mixamo"
 
 
 def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
-    """Role -> the artist's joint position, and whether the names or the shape gave the roles."""
+    """Role -> the artist's joint position, the character's left at +X, and whether the names or
+    the shape gave the roles."""
     joints = landmark_joints(truth.names, truth.parents)
     if joints is not None:
-        return {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0}, "names"
-    roles = humanoid_roles(truth.joints, truth.parents) or {}
-    return named_positions(truth.joints, [PREFIX + roles.get(j, "") for j in range(len(truth))]), "shape"
+        found, source = {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0}, "names"
+    else:
+        roles = humanoid_roles(truth.joints, truth.parents) or {}
+        found, source = named_positions(truth.joints, [PREFIX + roles.get(j, "") for j in range(len(truth))]), "shape"
+    if "LeftUpLeg" in found and found["LeftUpLeg"][0] < found["RightUpLeg"][0]:
+        found = {other_side(role): at for role, at in found.items()}
+        source += ", mirrored"
+    return found, source
+
+
+def other_side(role: str) -> str:
+    """LeftArm for RightArm and the other way round; a role of the middle as it is."""
+    for side, other in (("Left", "Right"), ("Right", "Left")):
+        if role.startswith(side):
+            return other + role[len(side):]
+    return role
 
 
 def named_positions(joints: np.ndarray, names) -> dict[str, np.ndarray]:
@@ -68,8 +84,8 @@ def main() -> None:
 
     riggers = {method: Rigger(landmarks_checkpoint=args.landmarks, **settings) for method, settings in METHODS.items()}
     table = Table(title=f"humanoid landmarks on {args.data} (distance / bounding-box diagonal)")
-    for column in ("model", "artist roles", *(f"{m} {k}" for m in METHODS for k in ("mean", "worst", "missing")), "s"):
-        table.add_column(column, justify="left" if column in ("model", "artist roles") else "right")
+    for column in ("model", "artist", *(f"{m.split()[0]} {k}" for m in METHODS for k in ("mean", "worst", "missing")), "s"):
+        table.add_column(column, justify="left" if column in ("model", "artist") else "right")
     results: dict[str, dict] = {}
     for name in sorted(humanoid_names(args.data)):
         if name.startswith(tuple(args.exclude_prefix)) or (args.held_out is not None and not is_held_out(name, args.held_out)):

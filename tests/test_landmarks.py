@@ -16,7 +16,7 @@ from conftest import RIGGED, SHARED, requires_shared
 from rigcli.io.mesh import load_mesh
 from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
-from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, sided
+from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.template import ROLES, mixamo_skeleton
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
@@ -51,8 +51,20 @@ def test_a_pair_counts_in_its_nearer_order_and_gets_its_sides_from_x() -> None:
     found[0, PAIRS[0].tolist()] = found[0, PAIRS[0, ::-1].tolist()]  # the shoulders the other way round
     known = torch.ones(1, len(LANDMARKS), dtype=torch.bool)
     assert landmark_distances(found, target, known, torch.ones(1)).abs().max() == 0
-    placed = sided(found[0].numpy())
+    placed = dict(zip(LANDMARKS, sided(found[0].numpy())))
     assert placed["LeftShoulder"][0] == 1.0 and placed["RightShoulder"][0] == -1.0
+
+
+def test_mirrored_pairs_are_mirror_images_about_their_middle() -> None:
+    landmarks = np.random.default_rng(0).normal(size=(len(LANDMARKS), 3))
+    mirrored = mirrored_pairs(landmarks)
+    left, right = mirrored[PAIRS[:, 0]], mirrored[PAIRS[:, 1]]
+    middle = landmarks[PAIRS, 0].mean()
+    np.testing.assert_allclose(left[:, 0] - middle, middle - right[:, 0])
+    np.testing.assert_allclose(left[:, 1:], right[:, 1:])
+    np.testing.assert_allclose(left[:, 1:], landmarks[PAIRS, 1:].mean(axis=1))  # each pair's height and depth kept
+    np.testing.assert_allclose(left[:, 0] - right[:, 0], landmarks[PAIRS[:, 0], 0] - landmarks[PAIRS[:, 1], 0])
+    np.testing.assert_array_equal(mirrored[: PAIRS.min()], landmarks[: PAIRS.min()])
 
 
 def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine_joint() -> None:

@@ -63,14 +63,28 @@ class LandmarkFinder:
         return float(1 / (1 + np.exp(-float(logit))))
 
 
-def sided(landmarks: np.ndarray) -> dict[str, np.ndarray]:
-    """Role -> position of `positions`' landmarks `(L,3)`, in the mesh's frame: of each pair, the
-    one on the character's left (+X) is the Left one."""
+def sided(landmarks: np.ndarray) -> np.ndarray:
+    """`positions`' landmarks `(L,3)`, in the mesh's frame, each pair in `LANDMARKS`' order: the
+    one on the character's left (+X) first."""
     landmarks = np.asarray(landmarks, np.float64).copy()
     for left, right in PAIRS:
         if landmarks[left, 0] < landmarks[right, 0]:
             landmarks[[left, right]] = landmarks[[right, left]]
-    return dict(zip(LANDMARKS, landmarks))
+    return landmarks
+
+
+def mirrored_pairs(landmarks: np.ndarray) -> np.ndarray:
+    """`landmarks` `(L,3)`, sided, with each pair made mirror images about the plane across X
+    through their middle: a template for a body standing symmetric, as Mixamo's rigs are, and each
+    side's error shared with the other's."""
+    landmarks = np.asarray(landmarks, np.float64).copy()
+    middle = landmarks[PAIRS, 0].mean()
+    half = (landmarks[PAIRS[:, 0], 0] - landmarks[PAIRS[:, 1], 0]) / 2
+    level = landmarks[PAIRS, 1:].mean(axis=1)
+    for side, sign in enumerate((1, -1)):
+        landmarks[PAIRS[:, side], 0] = middle + sign * half
+        landmarks[PAIRS[:, side], 1:] = level
+    return landmarks
 
 
 def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:

@@ -2,7 +2,7 @@
 the mesh's frame at the landmarks the landmark finder finds (landmarks.py), so that motion made
 for Mixamo's rigs plays on it as it is.
 
-The spine's two lower joints divide the way from the hips to the chest's top in three; the top of
+Each left and right pair is made mirror images, as Mixamo's rigs are. The spine's two lower joints divide the way from the hips to the chest's top in three; the top of
 the head and the tips of the toes, which no curve joint reaches, are where the mesh ends above the
 head and ahead of each toe.
 """
@@ -15,7 +15,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import selector_inputs
-from rigcli.skeleton.landmarks import LandmarkFinder, sided
+from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector, joint_inputs
 
@@ -34,8 +34,8 @@ FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads i
 
 
 def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
-    """Mixamo's skeleton at `landmarks` (role -> position, in the mesh's frame, as `sided` gives
-    them), finished to the mesh `vertices` `(V,3)`."""
+    """Mixamo's skeleton at `landmarks` (role -> position, in the mesh's frame, each side's
+    where `sided` puts it), finished to the mesh `vertices` `(V,3)`."""
     at = dict(landmarks)
     hips, chest = at["Hips"], at["Spine2"]
     at["Spine"], at["Spine1"] = hips + (chest - hips) / 3, hips + 2 * (chest - hips) / 3
@@ -78,5 +78,5 @@ def humanoid_states(
 
 def placed_template(mesh: Mesh, finder: LandmarkFinder, hidden: np.ndarray, joints: np.ndarray, cube: UnitCube) -> Skeleton:
     """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from `humanoid_states`."""
-    landmarks = cube.invert(from_paper_frame(finder.positions(hidden, joints)))
-    return mixamo_skeleton(sided(landmarks), mesh.vertices)
+    landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, joints)))))
+    return mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices)
