@@ -50,6 +50,8 @@ def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
     else:
         roles = humanoid_roles(truth.joints, truth.parents) or {}
         found, source = named_positions(truth.joints, [PREFIX + roles.get(j, "") for j in range(len(truth))]), "shape"
+    if not found:
+        return found, "none"
     if "LeftUpLeg" in found and found["LeftUpLeg"][0] < found["RightUpLeg"][0]:
         found = {other_side(role): at for role, at in found.items()}
         source += ", mirrored"
@@ -93,6 +95,9 @@ def main() -> None:
         mesh = load_mesh(args.data / f"{name}.obj")
         truth, _ = read_rignet(args.data / f"{name}_rig.txt", len(mesh.vertices))
         artist, source = artist_landmarks(truth)
+        if not artist:  # neither its names nor its shape say which joint is which
+            table.add_row(name, source, *[""] * (3 * len(METHODS) + 1))
+            continue
         diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
         row, seconds = {"artist": source}, 0.0
         for method, rigger in riggers.items():
