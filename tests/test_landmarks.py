@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from conftest import RIGGED, SHARED, requires_shared
+from test_motion import HUMANOIDS, assert_walks_sanely
 from rigcli.io.mesh import load_mesh
 from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
@@ -131,3 +132,21 @@ def test_rig_template_mixamo_with_the_walk_writes_a_glb_whose_clip_moves_mixamos
     moved = {gltf.nodes[channel.target.node].name for channel in animation.channels}
     assert {"mixamorig:Hips", "mixamorig:LeftForeArm", "mixamorig:RightLeg", "mixamorig:Spine1"} <= moved
     assert {node.name for node in gltf.nodes} >= set(MIXAMO)
+
+
+@requires_shared
+def test_a_given_skeleton_and_a_template_together_are_a_usage_error(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "rigcli.cli.rig", str(RIGGED / "khronos_CesiumMan.obj"),
+                             "--skeleton", str(RIGGED / "khronos_CesiumMan_rig.txt"), "--template", "mixamo",
+                             "-o", str(tmp_path / "man.glb")], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "--template" in result.stderr and not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("name", HUMANOIDS)
+def test_the_walk_on_each_humanoids_template_keeps_legs_under_hips_moves_no_vertex_far_and_goes_forward(name) -> None:
+    # The template's hips sit nearer the line of its thighs than these artists' do, so the knee the
+    # capture lifts to the hips' height rises a little above them.
+    assert_walks_sanely(Rigger(template="mixamo").rig(load_mesh(RIGGED / f"{name}.obj")), knee_rise=0.03)

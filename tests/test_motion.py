@@ -20,7 +20,7 @@ from test_fbx import RIGCHECK_HOME, Y_UP_TO_BLENDER, blender_pose
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.animation import Clip
 from rigcli.export.formats import write_rig
-from rigcli.export.retarget import motion_roles, name_role, name_words, resampled, retarget
+from rigcli.export.retarget import motion_roles, name_role, name_words, resampled, retarget, skeleton_roles
 from rigcli.io.bvh import Motion, forward_kinematics, parse_bvh, read_bvh
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -162,9 +162,15 @@ def posed(skeleton: Skeleton, clip: Clip, key: int) -> np.ndarray:
 @requires_shared
 @pytest.mark.parametrize("name", HUMANOIDS)
 def test_the_walk_on_each_humanoid_keeps_legs_under_hips_moves_no_vertex_far_and_goes_forward(name: str) -> None:
-    rig = artist_rig(name)
+    assert_walks_sanely(artist_rig(name))
+
+
+def assert_walks_sanely(rig: Rig, knee_rise: float = 0.01) -> None:
+    """The walk played on `rig`, once it is walking: its feet below its knees, its knees below its
+    hips (or above them by at most `knee_rise` of the height), no vertex further from its rest
+    place than the model's height, and the hips going forward."""
     skeleton = rig.skeleton
-    roles = {role: joint for joint, role in humanoid_roles(skeleton.joints, skeleton.parents).items()}
+    roles = {role: joint for joint, role in skeleton_roles(skeleton).items()}
     clip = retarget(read_bvh(WALK), skeleton)
     assert clip.fps == 30 and len(clip.times) == 200  # 800 frames at 120 fps
     height = float(np.ptp(rig.mesh.vertices[:, 1]))
@@ -179,7 +185,7 @@ def test_the_walk_on_each_humanoid_keeps_legs_under_hips_moves_no_vertex_far_and
         assert np.linalg.norm(vertices - travel - rig.mesh.vertices, axis=1).max() < height, key
         for side in ("Left", "Right"):
             # The capture lifts a knee to within 1% of its leg's length of the hips at 6.2 s.
-            top = joints[roles["Hips"], 1] + 0.01 * height
+            top = joints[roles["Hips"], 1] + knee_rise * height
             assert joints[roles[side + "Foot"], 1] < joints[roles[side + "Leg"], 1] < top, (key, side)
     forward = hips[-1] - hips[0]
     assert forward[2] > 0.5 * height and abs(forward[0]) < 0.5 * forward[2]

@@ -71,6 +71,8 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     for path in (*outputs, skeleton_only, preview):
         if path is not None:
             check_not_input(path, (input_path, skeleton))
+    if skeleton is not None and template != "none":
+        raise click.UsageError("--skeleton and --template both give the skeleton: choose one")
     if motion_path is not None and demo_animation:
         raise click.UsageError("--motion and --demo-animation both give the clip: choose one")
     motion = read_bvh(motion_path) if motion_path is not None else None
