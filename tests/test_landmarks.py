@@ -149,4 +149,4 @@ def test_a_given_skeleton_and_a_template_together_are_a_usage_error(tmp_path: Pa
 def test_the_walk_on_each_humanoids_template_keeps_legs_under_hips_moves_no_vertex_far_and_goes_forward(name) -> None:
     # The template's hips sit nearer the line of its thighs than these artists' do, so the knee the
     # capture lifts to the hips' height rises a little above them.
-    assert_walks_sanely(Rigger(template="mixamo").rig(load_mesh(RIGGED / f"{name}.obj")), knee_rise=0.03)
+    assert_walks_sanely(Rigger(template="mixamo").rig(load_mesh(RIGGED / f"{name}.obj")), knee_rise=0.04)

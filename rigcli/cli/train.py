@@ -131,7 +131,7 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
 @training_options(batch_size=32)
 @run_folder("runs/landmarks", "the cached examples and procedural humanoids")
 @head_options(LandmarkConfig.hidden)
-@click.option("--synth", default=0, show_default=True, help="Procedural humanoids added.")
+@click.option("--synth", default=0, show_default=True, help="Procedural humanoids added, and as many other procedural models.")
 def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
               synth: int, exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
     """Train the humanoid landmark finder (--template mixamo) on the artist rigs of a folder with a MANIFEST.tsv (not shards)."""

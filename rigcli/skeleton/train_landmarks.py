@@ -1,7 +1,7 @@
 """Training the landmark finder (landmarks.py) on the artist rigs of a folder (OBJ + RigNet `_rig.txt`).
 
 Each rig is a `RigExample` (examples.py), cached in the run folder, and so are procedural humanoids
-(rigcli.data.synth.humanoid) added to them. A humanoid's landmarks are its skeleton's joints that
+and other procedural models (rigcli.data.synth) added to them. A humanoid's landmarks are its skeleton's joints that
 retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; an artist's humanoid whose
 names do not give the main ones teaches only the humanoid likelihood. Humanoids are the rigs
 MANIFEST.tsv files as such, and the procedural ones. The landmark loss is the distance from each landmark to the
@@ -20,7 +20,8 @@ import torch
 import torch.nn as nn
 
 from rigcli.data.dataset import is_held_out
-from rigcli.data.synth.draft import finish
+from rigcli.data.synth.draft import Draft, finish
+from rigcli.data.synth.generate import FAMILIES
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.retarget import NEEDED, named_roles
@@ -34,6 +35,7 @@ from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
 
+OTHER_SEEDS = 1_000_000  # the procedural non-humanoids' seeds, apart from the humanoids' and the test split's
 SWAPPED = np.arange(len(LANDMARKS))
 SWAPPED[PAIRS] = PAIRS[:, ::-1]
 
@@ -86,26 +88,37 @@ def targets(examples: list[RigExample], humanoids: set[str]) -> list[np.ndarray 
     return [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
 
 
-def synth_examples(selector: Selector, count: int, cache: Path) -> list[RigExample]:
+def synth_examples(selector: Selector, count: int, cache: Path) -> tuple[list[RigExample], list[RigExample]]:
     """`count` procedural humanoids whose joint names give their landmarks (those with clavicles:
-    the others name the upper arm a shoulder, as CMU names the clavicle), upright at random turns,
-    read from `cache` or made and added there."""
+    the others name the upper arm a shoulder, as CMU names the clavicle), and `count` procedural
+    models of the other families, that procedural bodies alone do not read as humanoids; each
+    upright at a random turn, read from `cache` or made and added there."""
     examples = torch.load(cache, weights_only=False) if cache.exists() else {}
-    seed = 0
-    while len(examples) < count:
+
+    def example(name: str, draft: Draft, rng: np.random.Generator, seed: int) -> RigExample:
+        if name not in examples:
+            rig = finish(draft, rng, seed, upright=1.0).rig
+            examples[name] = example_of(selector, rig.mesh, rig.skeleton, rig.weights, name)
+            if len(examples) % 50 == 0:
+                log.info("made %d of %d procedural models", len(examples), 2 * count)
+                torch.save(examples, cache)  # a long build resumes where it stopped
+        return examples[name]
+
+    humanoids, seed = [], 0
+    while len(humanoids) < count:
         rng = np.random.default_rng(seed)
         draft = sample_humanoid(rng)
         if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
-            rig = finish(draft, rng, seed, upright=1.0).rig
-            name = f"synth_humanoid_{seed}"
-            if name not in examples:
-                examples[name] = example_of(selector, rig.mesh, rig.skeleton, rig.weights, name)
-                if len(examples) % 50 == 0:
-                    log.info("made %d of %d procedural humanoids", len(examples), count)
-                    torch.save(examples, cache)
+            humanoids.append(example(f"synth_humanoid_{seed}", draft, rng, seed))
         seed += 1
+    families = [family for family in FAMILIES if family != "humanoid"]
+    others = []
+    for i in range(count):
+        family, seed = families[i % len(families)], OTHER_SEEDS + i
+        rng = np.random.default_rng(seed)
+        others.append(example(f"synth_{family}_{seed}", FAMILIES[family][0](rng), rng, seed))
     torch.save(examples, cache)
-    return list(examples.values())[:count]
+    return humanoids, others
 
 
 def make_batch(examples: list[RigExample], joints: list[np.ndarray | None], humanoids: set[str]):
@@ -185,8 +198,8 @@ def train_landmarks(folder: Path, selector: Selector, out: Path, model_config: L
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
     held_out = [e for e in examples if is_held_out(e.name, validation_percent)]
     training = [e for e in examples if not is_held_out(e.name, validation_percent)]
-    procedural = synth_examples(selector, synth, out / "synth.pt") if synth else []
-    training += procedural
+    procedural, others = synth_examples(selector, synth, out / "synth.pt") if synth else ([], [])
+    training += procedural + others
     humanoids = humanoid_names(folder) | {e.name for e in procedural}
     joints = targets(training, humanoids)
     if not any(j is not None for j in joints):
