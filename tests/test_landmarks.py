@@ -87,13 +87,15 @@ def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_t
         for part, at in zip(("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase"), arm + leg):
             landmarks[side + part] = np.array([sign * at[0], at[1], at[2]])
     landmarks = {role: np.asarray(at, float) for role, at in landmarks.items()}
-    vertices = np.array([[0, 1.75, 0], [0.1, 0.0, 0.18], [-0.1, 0.0, 0.18], [0.6, 2.0, 0]])
+    vertices = np.array([[0, 1.75, 0], [0.1, 0.0, 0.18], [-0.1, 0.0, 0.18], [0.6, 2.0, 0], [-0.7, 1.45, -0.1]])
     skeleton = mixamo_skeleton(landmarks, vertices)
     assert skeleton.names == MIXAMO and list(skeleton.parents) == MIXAMO_PARENTS
     at = dict(zip(ROLES, skeleton.joints))
     assert np.allclose(at["HeadTop_End"], [0, 1.75, 0])  # not the raised hand's vertex beside it
     assert np.allclose(at["LeftToe_End"], [0.1, 0.02, 0.18]) and np.allclose(at["Spine1"], [0, 1.0 + 0.8 / 3, 0])
     assert humanoid_roles(skeleton.joints, skeleton.parents) is not None
+    landmarks["LeftFoot"] = np.array([0.1, -0.05, 0])
+    assert mixamo_skeleton(landmarks, vertices).joints[ROLES.index("LeftFoot"), 1] == 0  # not below the ground
 
 
 @requires_shared

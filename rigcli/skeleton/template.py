@@ -35,8 +35,9 @@ FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads i
 
 def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
     """Mixamo's skeleton at `landmarks` (role -> position, in the mesh's frame, each side's
-    where `sided` puts it), finished to the mesh `vertices` `(V,3)`."""
-    at = dict(landmarks)
+    where `sided` puts it), kept within the mesh `vertices`' `(V,3)` bounds and finished to them."""
+    low, high = vertices.min(axis=0), vertices.max(axis=0)
+    at = {role: np.clip(position, low, high) for role, position in landmarks.items()}  # no foot below the ground
     hips, chest = at["Hips"], at["Spine2"]
     at["Spine"], at["Spine1"] = hips + (chest - hips) / 3, hips + 2 * (chest - hips) / 3
     at["HeadTop_End"] = head_top(at["Head"], at["Neck"], vertices)
