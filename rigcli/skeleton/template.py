@@ -2,9 +2,9 @@
 the mesh's frame at the landmarks the landmark finder finds (landmarks.py), so that motion made
 for Mixamo's rigs plays on it as it is.
 
-Each left and right pair is made mirror images, as Mixamo's rigs are. The spine's two lower joints divide the way from the hips to the chest's top in three; the top of
-the head and the tips of the toes, which no curve joint reaches, are where the mesh ends above the
-head and ahead of each toe.
+Each left and right pair is made mirror images, as Mixamo's rigs are. The spine's two lower joints
+divide the way from the hips to the chest's top in three; the top of the head and the tips of the
+toes, which no curve joint reaches, are where the mesh ends above the head and ahead of each toe.
 """
 
 from __future__ import annotations
