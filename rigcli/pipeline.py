@@ -165,14 +165,14 @@ class Rigger:
         mesh, selector, finder = prepared.mesh, self.joint_selector, self.landmark_finder
         points = prepared.points(selector.config.points, self.seed)
         with stage("skeleton"):
-            hidden, joints, cube = humanoid_states(mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
+            hidden, curve, cube = humanoid_states(mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
             if self.template == "auto":
                 likelihood = finder.humanoid(hidden)
                 if likelihood < finder.config.threshold:
                     log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
                     return None
                 log.info("template: mixamo (a humanoid at %.2f)", likelihood)
-            return placed_template(mesh, finder, hidden, joints, cube)
+            return placed_template(mesh, selector, finder, hidden, curve, cube)
 
     @cached_property
     def landmark_finder(self) -> LandmarkFinder:

@@ -14,12 +14,16 @@ import torch
 
 from conftest import RIGGED, SHARED, requires_shared
 from test_motion import HUMANOIDS, assert_walks_sanely
+from rigcli.data.synth.body import body_mesh
+from rigcli.data.synth.draft import VOXELS_ACROSS
+from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.io.mesh import load_mesh
 from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
+from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import ROLES, mixamo_skeleton
+from rigcli.skeleton.template import ROLES, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
@@ -152,3 +156,32 @@ def test_the_walk_on_each_humanoids_template_keeps_legs_under_hips_moves_no_vert
     # The template's hips sit nearer the line of its thighs than these artists' do, so the knee the
     # capture lifts to the hips' height rises a little above them.
     assert_walks_sanely(Rigger(template="mixamo").rig(load_mesh(RIGGED / f"{name}.obj")), knee_rise=0.04)
+
+
+def test_a_part_the_template_does_not_reach_hangs_below_the_joint_nearest_where_it_grows() -> None:
+    template = Skeleton(np.array([[0, 1.0, 0], [0, 2.0, 0]]), np.array([-1, 0]), ("mixamorig:Hips", "mixamorig:Head"))
+    # A generated spine beside the template's, and a tail from its hips back and down.
+    generated = Skeleton(np.array([[0, 1.02, 0], [0, 1.98, 0], [0, 0.9, -0.5], [0, 0.7, -1.0]]),
+                         np.array([-1, 0, 0, 2]), ("a", "b", "tail1", "tail2"))
+    skeleton = with_extra_parts(template, generated, reach=0.2)
+    assert skeleton.names == ("mixamorig:Hips", "mixamorig:Head", "mixamorig:Hips_Extra1_1", "mixamorig:Hips_Extra1_2")
+    assert list(skeleton.parents) == [-1, 0, 0, 2]
+    assert with_extra_parts(template, generated, reach=2.0).names == template.names
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_a_tailed_humanoids_template_is_mixamos_skeleton_with_the_tail_as_an_extra_chain() -> None:
+    draft = sample_humanoid(np.random.default_rng(11))  # in the T pose, with a tail
+    assert "tail" in draft.tags
+    lows, highs = zip(*(shape.bounds() for shape in draft.shapes))
+    extent = float((np.max(highs, axis=0) - np.min(lows, axis=0)).max())
+    mesh = Mesh.from_arrays(*body_mesh(draft.shapes, voxel=extent / VOXELS_ACROSS, blend=draft.blend))  # facing +Z
+    skeleton = Rigger(template="mixamo").skeleton(mesh)
+    assert skeleton.names[: len(MIXAMO)] == MIXAMO and list(skeleton.parents[: len(MIXAMO)]) == MIXAMO_PARENTS
+    extra = skeleton.names[len(MIXAMO):]
+    assert extra and all(skeleton.names[parent] in MIXAMO or skeleton.names[parent] in extra
+                         for parent in skeleton.parents[len(MIXAMO):])
+    tail = [name for name in extra if name.startswith(("mixamorig:Hips_", "mixamorig:Spine_", "mixamorig:RightUpLeg_",
+                                                      "mixamorig:LeftUpLeg_"))]
+    assert len(tail) >= 2  # the tail leaves the body by the hips

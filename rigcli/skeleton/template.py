@@ -5,19 +5,22 @@ for Mixamo's rigs plays on it as it is.
 Each left and right pair is made mirror images, as Mixamo's rigs are. The spine's two lower joints
 divide the way from the hips to the chest's top in three; the top of the head and the tips of the
 toes, which no curve joint reaches, are where the mesh ends above the head and ahead of each toe.
+What the template does not reach of the generated skeleton (a tail, wings, a cape) joins it as
+chains below the template joint nearest where each part leaves the body, named after that joint.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from rigcli.geometry import bone_segments, point_segment_distances, segment_fractions
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
-from rigcli.skeleton.select import Selector, joint_inputs
+from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
 
 ARM = ("Shoulder", "Arm", "ForeArm", "Hand")  # hanging from Spine2
 LEG = ("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End")  # hanging from Hips
@@ -31,6 +34,7 @@ TEMPLATE = (
 ROLES = tuple(role for role, _ in TEMPLATE)
 LEVEL = np.array([1.0, 0.0, 1.0])  # keeps the horizontal part of a Y-up direction
 FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads it
+EXTRA_REACH = 0.1  # of the diagonal: generated joints farther from every template bone are an extra part
 
 
 def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
@@ -68,16 +72,58 @@ def toe_end(toe: np.ndarray, foot: np.ndarray, vertices: np.ndarray) -> np.ndarr
     return toe + reach * ahead
 
 
+def with_extra_parts(template: Skeleton, generated: Skeleton, reach: float) -> Skeleton:
+    """`template` with the joints of `generated` (in its frame) farther than `reach` from all its
+    bones, as chains: each part's first joint hangs from the template joint nearest the generated
+    joint it grew from (`nearest_joint`), and its joints are named after that one (`mixamorig:Hips_Extra1_1`, `_2`, ...)."""
+    far = point_segment_distances(generated.joints, bone_segments(template)) > reach
+    joints, parents, names = list(template.joints), list(template.parents), list(template.names)
+    placed: dict[int, tuple[int, str]] = {}  # generated joint -> its index and its part's name
+    sizes: dict[str, int] = {}  # part -> joints so far
+    parts: dict[int, int] = {}  # template joint -> parts hanging from it
+    for joint in generated.topological_order().tolist():
+        if not far[joint]:
+            continue
+        above = int(generated.parents[joint])
+        if above >= 0 and far[above]:
+            parent, part = placed[above]
+        else:
+            parent = nearest_joint(template, generated.joints[above if above >= 0 else joint])
+            parts[parent] = parts.get(parent, 0) + 1
+            part = f"{template.names[parent]}_Extra{parts[parent]}"
+        sizes[part] = sizes.get(part, 0) + 1
+        placed[joint] = (len(joints), part)
+        joints.append(generated.joints[joint])
+        parents.append(parent)
+        names.append(f"{part}_{sizes[part]}")
+    return Skeleton(np.array(joints), np.array(parents), tuple(names))
+
+
+def nearest_joint(skeleton: Skeleton, point: np.ndarray) -> int:
+    """The joint at the nearer end of `skeleton`'s bone nearest `point` (the hips, not a thigh, for
+    where a tail leaves the body; the hand for a finger beyond it)."""
+    segments = skeleton.joints[skeleton.bones]
+    along = segment_fractions(point[None], segments)[0]
+    nearest = int(np.linalg.norm(segments[:, 0] + along[:, None] * (segments[:, 1] - segments[:, 0]) - point, axis=1).argmin())
+    return int(skeleton.bones[nearest, int(along[nearest] > 0.5)])
+
+
 def humanoid_states(
     mesh: Mesh, selector: Selector, seed: int = 0, points: tuple | None = None, solid: tuple | None = None,
-) -> tuple[np.ndarray, np.ndarray, UnitCube]:
+) -> tuple[np.ndarray, Skeleton, UnitCube]:
     """What the landmark finder reads of `mesh`: its curve joints' selector states `(J,width)`, the
-    joints `(J,3)` in the paper's frame, and the unit cube that maps them back (see `selector_inputs`)."""
+    curve skeleton in the paper's frame, and the unit cube that maps it back (see `selector_inputs`)."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
-    return selector.hidden(*joint_inputs(selector, curve, cloud, seed)), curve.joints, cube
+    return selector.hidden(*joint_inputs(selector, curve, cloud, seed)), curve, cube
 
 
-def placed_template(mesh: Mesh, finder: LandmarkFinder, hidden: np.ndarray, joints: np.ndarray, cube: UnitCube) -> Skeleton:
-    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from `humanoid_states`."""
-    landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, joints)))))
-    return mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices)
+def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder, hidden: np.ndarray, curve: Skeleton,
+                    cube: UnitCube) -> Skeleton:
+    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from `humanoid_states`, with the
+    parts of the selector's skeleton it does not reach."""
+    landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, curve.joints)))))
+    template = mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices)
+    selected = move_and_keep(curve, *selector.decide(hidden), selector.config.threshold)
+    generated = Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
+    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
