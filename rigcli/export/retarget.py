@@ -11,7 +11,7 @@ facing the rig's front at the rig's place.
 from __future__ import annotations
 
 import re
-from collections.abc import Container
+from collections.abc import Container, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -21,7 +21,7 @@ from rigcli.export.animation import Clip
 from rigcli.geometry import unit
 from rigcli.io.bvh import Motion, forward_kinematics
 from rigcli.rig import Skeleton
-from rigcli.skeleton.names import SIDES, humanoid_roles, spine_roles
+from rigcli.skeleton.names import PREFIX, SIDES, humanoid_roles, spine_roles
 
 FPS = 30.0
 # The words naming each limb joint, in the naming styles of CMU (Motionbuilder and 3dsMax), Mixamo,
@@ -34,9 +34,9 @@ LIMB_PARTS = {
     "Shoulder": ("shoulder", "collar", "clavicle"),
     "Arm": ("arm", "upperarm"),
     "ForeArm": ("forearm", "lowerarm", "elbow"),
-    "Hand": ("hand", "wrist"),
+    "Hand": ("hand", "wrist", "palm"),
 }
-CENTRE_PARTS = {"Hips": ("hips", "pelvis"), "Head": ("head",)}
+CENTRE_PARTS = {"Hips": ("hips", "pelvis", "hip"), "Head": ("head",)}
 SIDE_WORDS = {"left": "Left", "l": "Left", "right": "Right", "r": "Right"}
 COLLARS = ("collar", "clavicle")
 NEEDED = ("Hips", "Head", *(side + part for side in SIDES for part in ("UpLeg", "Leg", "Foot", "Arm", "ForeArm")))
@@ -46,9 +46,16 @@ FEET = tuple(side + part for side in SIDES for part in ("Foot", "ToeBase"))
 
 
 def motion_roles(motion: Motion) -> dict[str, int]:
-    """Mixamo role ("Hips", "LeftForeArm", ...) -> clip joint: the limbs, hips and head by their
-    names, the spine and neck as the joints between (`InputError` when the clip is no humanoid)."""
-    words = [name_words(name) for name in motion.names]
+    """Mixamo role ("Hips", "LeftForeArm", ...) -> clip joint (see `named_roles`)."""
+    return named_roles(motion.names, motion.parents)
+
+
+def named_roles(names: Sequence[str], parents: np.ndarray) -> dict[str, int]:
+    """Mixamo role -> joint of a skeleton whose joints are `names`, parents first: the limbs, hips
+    and head by their names, the spine and neck as the joints between (`InputError` when the
+    names are no humanoid's)."""
+    parents = np.asarray(parents)
+    words = [name_words(name) for name in names]
     collared = {side for side, part in map(side_and_part, words) if side and part in COLLARS}
     roles: dict[str, int] = {}
     for joint, name in enumerate(words):  # parents first: the wrist keeps the hand's role, not a joint below
@@ -56,11 +63,11 @@ def motion_roles(motion: Motion) -> dict[str, int]:
         if role is not None and role not in roles:
             roles[role] = joint
     if "Hips" not in roles:
-        roles["Hips"] = int(np.flatnonzero(motion.parents < 0)[0])
+        roles["Hips"] = int(np.flatnonzero(parents < 0)[0])
     missing = [role for role in NEEDED if role not in roles]
     if missing:
         raise InputError(f"the motion is not a humanoid's: no joint is named as its {', '.join(missing)}")
-    roles.update(trunk_roles(motion.parents, roles))
+    roles.update(trunk_roles(parents, roles))
     return roles
 
 
@@ -125,7 +132,7 @@ def ancestors(parents: np.ndarray, joint: int) -> set[int]:
 def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
     """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`, named as the motion;
     `RigcliError` when the skeleton is not a humanoid's, `InputError` when the motion is not."""
-    rig_roles = humanoid_roles(skeleton.joints, skeleton.parents)
+    rig_roles = skeleton_roles(skeleton)
     if rig_roles is None:
         raise RigcliError("--motion needs a humanoid, and the skeleton is not one (Y up, facing +Z)")
     sources = motion_roles(motion)
@@ -159,6 +166,14 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
     translations = np.tile(skeleton.joints - parent_positions, (len(times), 1, 1))
     translations[:, targets["Hips"]] += hips_travel(positions, rest, sources, skeleton.joints, targets, heading)
     return Clip(motion.name, times, continuous(quaternions), translations, fps)
+
+
+def skeleton_roles(skeleton: Skeleton) -> dict[int, str] | None:
+    """Joint -> Mixamo role of a humanoid rig: as its names say where it has Mixamo's (the template,
+    a Mixamo rig), else as its shape says (names.py); None when it is no humanoid."""
+    if PREFIX + "Hips" in skeleton.names:
+        return {j: name[len(PREFIX):] for j, name in enumerate(skeleton.names) if name.startswith(PREFIX)}
+    return humanoid_roles(skeleton.joints, skeleton.parents)
 
 
 def resampled(motion: Motion, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,187 @@
+"""The landmark finder and the Mixamo template it places: its numpy forward pass, the artists' names
+it learns from, sides, and the template skeleton on real humanoids."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pygltflib
+import pytest
+import torch
+
+from conftest import RIGGED, SHARED, requires_shared
+from test_motion import HUMANOIDS, assert_walks_sanely
+from rigcli.data.synth.body import body_mesh
+from rigcli.data.synth.draft import VOXELS_ACROSS
+from rigcli.data.synth.humanoid import sample_humanoid
+from rigcli.io.mesh import load_mesh
+from rigcli.models import landmarks_path
+from rigcli.pipeline import Rigger
+from rigcli.rig import Mesh, Skeleton
+from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
+from rigcli.skeleton.names import SIDES, humanoid_roles
+from rigcli.skeleton.template import ROLES, mixamo_skeleton, with_extra_parts
+from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
+
+# Mixamo's skeleton without fingers, as its rigs name and join it.
+MIXAMO = tuple("mixamorig:" + name for name in (
+    "Hips", "Spine", "Spine1", "Spine2", "Neck", "Head", "HeadTop_End",
+    "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "RightShoulder", "RightArm", "RightForeArm", "RightHand",
+    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToe_End",
+    "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "RightToe_End"))
+MIXAMO_PARENTS = [-1, 0, 1, 2, 3, 4, 5, 3, 7, 8, 9, 3, 11, 12, 13, 0, 15, 16, 17, 18, 0, 20, 21, 22, 23]
+
+
+def test_rig_runs_the_landmark_head_in_numpy_as_torch_runs_it() -> None:
+    config = LandmarkConfig(width=32, hidden=16)
+    torch.manual_seed(0)
+    head = LandmarkHead(config).eval()
+    hidden = np.random.default_rng(0).normal(size=(9, 32)).astype(np.float32)
+    joints = np.random.default_rng(1).normal(size=(9, 3))
+    mask = torch.ones(1, 9, dtype=torch.bool)
+    with torch.no_grad():
+        positions, logit = head(torch.as_tensor(hidden)[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)
+    finder = LandmarkFinder(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})
+    np.testing.assert_allclose(finder.positions(hidden, joints), positions[0].numpy(), atol=1e-5)
+    assert abs(finder.humanoid(hidden) - torch.sigmoid(logit[0]).item()) < 1e-5
+
+
+def test_a_pair_counts_in_its_nearer_order_and_gets_its_sides_from_x() -> None:
+    target = torch.zeros(1, len(LANDMARKS), 3)
+    target[0, PAIRS[:, 0], 0], target[0, PAIRS[:, 1], 0] = 1.0, -1.0  # left at +X
+    found = target.clone()
+    found[0, PAIRS[0].tolist()] = found[0, PAIRS[0, ::-1].tolist()]  # the shoulders the other way round
+    known = torch.ones(1, len(LANDMARKS), dtype=torch.bool)
+    assert landmark_distances(found, target, known, torch.ones(1)).abs().max() == 0
+    placed = dict(zip(LANDMARKS, sided(found[0].numpy())))
+    assert placed["LeftShoulder"][0] == 1.0 and placed["RightShoulder"][0] == -1.0
+
+
+def test_mirrored_pairs_are_mirror_images_about_their_middle() -> None:
+    landmarks = np.random.default_rng(0).normal(size=(len(LANDMARKS), 3))
+    mirrored = mirrored_pairs(landmarks)
+    left, right = mirrored[PAIRS[:, 0]], mirrored[PAIRS[:, 1]]
+    middle = landmarks[PAIRS, 0].mean()
+    np.testing.assert_allclose(left[:, 0] - middle, middle - right[:, 0])
+    np.testing.assert_allclose(left[:, 1:], right[:, 1:])
+    np.testing.assert_allclose(left[:, 1:], landmarks[PAIRS, 1:].mean(axis=1))  # each pair's height and depth kept
+    np.testing.assert_allclose(left[:, 0] - right[:, 0], landmarks[PAIRS[:, 0], 0] - landmarks[PAIRS[:, 1], 0])
+    np.testing.assert_array_equal(mirrored[: PAIRS.min()], landmarks[: PAIRS.min()])
+
+
+def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine_joint() -> None:
+    names = ("pelvis", "spine_01", "spine_02", "neck_01", "head", "thigh_l", "calf_l", "foot_l", "thigh_r", "calf_r",
+             "foot_r", "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l", "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r")
+    parents = np.array([-1, 0, 1, 2, 3, 0, 5, 6, 0, 8, 9, 2, 11, 12, 13, 2, 15, 16, 17])
+    joints = dict(zip(LANDMARKS, landmark_joints(names, parents)))
+    assert joints["Hips"] == 0 and joints["Spine2"] == 2 and joints["Neck"] == 3 and joints["Head"] == 4
+    assert joints["LeftHand"] == 14 and joints["RightForeArm"] == 17 and joints["LeftShoulder"] == 11
+    assert joints["LeftToeBase"] == -1
+    assert landmark_joints(("root", "a", "b"), np.array([-1, 0, 1])) is None
+
+
+def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:
+    landmarks = {"Hips": [0, 1.0, 0], "Spine2": [0, 1.4, 0], "Neck": [0, 1.5, 0], "Head": [0, 1.6, 0]}
+    for side, sign in SIDES.items():
+        arm = [[0.05, 1.45, 0], [0.15, 1.45, 0], [0.4, 1.45, 0], [0.65, 1.45, 0]]
+        leg = [[0.1, 0.95, 0], [0.1, 0.5, 0], [0.1, 0.1, 0], [0.1, 0.02, 0.1]]
+        for part, at in zip(("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase"), arm + leg):
+            landmarks[side + part] = np.array([sign * at[0], at[1], at[2]])
+    landmarks = {role: np.asarray(at, float) for role, at in landmarks.items()}
+    vertices = np.array([[0, 1.75, 0], [0.1, 0.0, 0.18], [-0.1, 0.0, 0.18], [0.6, 2.0, 0], [-0.7, 1.45, -0.1]])
+    skeleton = mixamo_skeleton(landmarks, vertices)
+    assert skeleton.names == MIXAMO and list(skeleton.parents) == MIXAMO_PARENTS
+    at = dict(zip(ROLES, skeleton.joints))
+    assert np.allclose(at["HeadTop_End"], [0, 1.75, 0])  # not the raised hand's vertex beside it
+    assert np.allclose(at["LeftToe_End"], [0.1, 0.02, 0.18]) and np.allclose(at["Spine1"], [0, 1.0 + 0.8 / 3, 0])
+    assert humanoid_roles(skeleton.joints, skeleton.parents) is not None
+    landmarks["LeftFoot"] = np.array([0.1, -0.05, 0])
+    assert mixamo_skeleton(landmarks, vertices).joints[ROLES.index("LeftFoot"), 1] == 0  # not below the ground
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("name", ["khronos_CesiumMan", "quaternius_Female_Casual"])
+def test_the_template_on_a_real_humanoid_is_mixamos_skeleton_with_its_left_at_plus_x(name: str) -> None:
+    mesh = load_mesh(RIGGED / f"{name}.obj")
+    skeleton = Rigger(template="mixamo").skeleton(mesh)
+    assert skeleton.names == MIXAMO and list(skeleton.parents) == MIXAMO_PARENTS
+    at = dict(zip(ROLES, skeleton.joints))
+    height = float(np.ptp(mesh.vertices[:, 1]))
+    assert at["LeftHand"][0] > at["Hips"][0] > at["RightHand"][0]
+    assert at["Head"][1] > at["Spine2"][1] > at["Hips"][1] > at["LeftLeg"][1] > at["LeftFoot"][1]
+    assert at["HeadTop_End"][1] <= mesh.vertices[:, 1].max() + 1e-9 and at["HeadTop_End"][1] > at["Head"][1]
+    assert abs(at["LeftUpLeg"][1] - at["RightUpLeg"][1]) < 0.05 * height
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_auto_takes_a_humanoid_for_one_and_a_fox_for_none() -> None:
+    assert Rigger(template="auto").skeleton(load_mesh(RIGGED / "quaternius_Male_Casual.obj")).names == MIXAMO
+    assert Rigger(template="auto").skeleton(load_mesh(RIGGED / "khronos_Fox.obj")).names[0] != MIXAMO[0]
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_rig_template_mixamo_with_the_walk_writes_a_glb_whose_clip_moves_mixamos_joints(tmp_path: Path) -> None:
+    out = tmp_path / "man.glb"
+    result = subprocess.run([sys.executable, "-m", "rigcli.cli.rig", str(RIGGED / "khronos_CesiumMan.obj"),
+                             "--template", "mixamo", "--motion", str(SHARED / "data" / "motion" / "cmu_131_01_walk.bvh"),
+                             "-o", str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    gltf = pygltflib.GLTF2().load(str(out))
+    (animation,) = gltf.animations
+    moved = {gltf.nodes[channel.target.node].name for channel in animation.channels}
+    assert {"mixamorig:Hips", "mixamorig:LeftForeArm", "mixamorig:RightLeg", "mixamorig:Spine1"} <= moved
+    assert {node.name for node in gltf.nodes} >= set(MIXAMO)
+
+
+@requires_shared
+def test_a_given_skeleton_and_a_template_together_are_a_usage_error(tmp_path: Path) -> None:
+    result = subprocess.run([sys.executable, "-m", "rigcli.cli.rig", str(RIGGED / "khronos_CesiumMan.obj"),
+                             "--skeleton", str(RIGGED / "khronos_CesiumMan_rig.txt"), "--template", "mixamo",
+                             "-o", str(tmp_path / "man.glb")], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and "--template" in result.stderr and not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("name", HUMANOIDS)
+def test_the_walk_on_each_humanoids_template_keeps_legs_under_hips_moves_no_vertex_far_and_goes_forward(name) -> None:
+    # The template's hips sit nearer the line of its thighs than these artists' do, so the knee the
+    # capture lifts to the hips' height rises a little above them.
+    assert_walks_sanely(Rigger(template="mixamo").rig(load_mesh(RIGGED / f"{name}.obj")), knee_rise=0.04)
+
+
+def test_a_part_the_template_does_not_reach_hangs_below_the_joint_nearest_where_it_grows() -> None:
+    template = Skeleton(np.array([[0, 1.0, 0], [0, 2.0, 0]]), np.array([-1, 0]), ("mixamorig:Hips", "mixamorig:Head"))
+    # A generated spine beside the template's, and a tail from its hips back and down.
+    generated = Skeleton(np.array([[0, 1.02, 0], [0, 1.98, 0], [0, 0.9, -0.5], [0, 0.7, -1.0]]),
+                         np.array([-1, 0, 0, 2]), ("a", "b", "tail1", "tail2"))
+    skeleton = with_extra_parts(template, generated, reach=0.2)
+    assert skeleton.names == ("mixamorig:Hips", "mixamorig:Head", "mixamorig:Hips_Extra1_1", "mixamorig:Hips_Extra1_2")
+    assert list(skeleton.parents) == [-1, 0, 0, 2]
+    assert with_extra_parts(template, generated, reach=2.0).names == template.names
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_a_tailed_humanoids_template_is_mixamos_skeleton_with_the_tail_as_an_extra_chain() -> None:
+    draft = sample_humanoid(np.random.default_rng(11))  # in the T pose, with a tail
+    assert "tail" in draft.tags
+    lows, highs = zip(*(shape.bounds() for shape in draft.shapes))
+    extent = float((np.max(highs, axis=0) - np.min(lows, axis=0)).max())
+    mesh = Mesh.from_arrays(*body_mesh(draft.shapes, voxel=extent / VOXELS_ACROSS, blend=draft.blend))  # facing +Z
+    skeleton = Rigger(template="mixamo").skeleton(mesh)
+    assert skeleton.names[: len(MIXAMO)] == MIXAMO and list(skeleton.parents[: len(MIXAMO)]) == MIXAMO_PARENTS
+    extra = skeleton.names[len(MIXAMO):]
+    assert extra and all(skeleton.names[parent] in MIXAMO or skeleton.names[parent] in extra
+                         for parent in skeleton.parents[len(MIXAMO):])
+    tail = [name for name in extra if name.startswith(("mixamorig:Hips_", "mixamorig:Spine_", "mixamorig:RightUpLeg_",
+                                                      "mixamorig:LeftUpLeg_"))]
+    assert len(tail) >= 2  # the tail leaves the body by the hips
