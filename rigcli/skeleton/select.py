@@ -147,9 +147,10 @@ class Selector:
         return 1 / (1 + np.exp(-out[:, 0])), self.config.reach * np.tanh(out[:, 1:])
 
     def digest(self) -> str:
-        """A short fingerprint of the weights, by which a root finder knows the selector it was
-        trained on."""
-        return hashlib.sha256(b"".join(self.weights[name].tobytes() for name in sorted(self.weights))).hexdigest()[:16]
+        """A short fingerprint of the weights that make the hidden states, by which a head over them
+        (root.py) knows the selector it was trained on; a new last layer (`head.1`) keeps it."""
+        trunk = sorted(name for name in self.weights if not name.startswith("head.1."))
+        return hashlib.sha256(b"".join(self.weights[name].tobytes() for name in trunk)).hexdigest()[:16]
 
 
 def load_selector(path: str | os.PathLike) -> Selector:
