@@ -1,4 +1,4 @@
-"""`rig-train selector|root|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|keep|root|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -58,6 +58,18 @@ def run_folder(default: str, keeps: str) -> Callable[[Callable], Callable]:
                         help=f"Run folder: checkpoints, train.log and {keeps}.")
 
 
+def head_options(selector_use: str) -> Callable[[Callable], Callable]:
+    """The options of a trainer of a head over the joint selector: which selector, and the rigs held out."""
+
+    def decorate(command: Callable) -> Callable:
+        command = click.option("--validation-percent", default=20, show_default=True,
+                               help="Rigs held out to validate on, as the selector's.")(command)
+        return click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+                            help=f"The joint selector {selector_use} [default: the shipped one].")(command)
+
+    return decorate
+
+
 @click.group(name="rig-train")
 def command() -> None:
     """Train rigcli's models with rigcli's own training code."""
@@ -86,9 +98,7 @@ def selector(data: Path, out: Path, device: str, width: int, layers: int, valida
 @command.command()
 @training_options(batch_size=32)
 @run_folder("runs/root", "the cached examples")
-@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="The joint selector whose hidden states it reads [default: the shipped one].")
-@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
+@head_options("whose hidden states it reads")
 @click.option("--hidden", default=RootConfig.hidden, show_default=True)
 def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
          exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
@@ -103,6 +113,22 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
         model_config = RootConfig(width=joint_selector.config.width, hidden=hidden, selector=joint_selector.digest())
     train_root(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
                validation_percent=validation_percent, exclude=exclude_prefix, init=init)
+
+
+@command.command()
+@training_options(batch_size=32)
+@run_folder("runs/keep", "the cached examples and the selector with the new head (selector.pt)")
+@head_options("whose last layer it retrains")
+def keep(data: Path, out: Path, device: str, selector: Path | None, validation_percent: int,
+         exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Retrain the joint selector's last layer, one curve joint per artist joint, on the artist rigs of a folder (not shards)."""
+    from rigcli.skeleton.select import load_selector
+    from rigcli.skeleton.train_keep import train_keep, with_keep_head
+
+    checkpoint = selector or selector_path()
+    head = train_keep(data, load_selector(checkpoint), out, TrainConfig(**train_options), device, validation_percent,
+                      exclude_prefix, init)
+    with_keep_head(checkpoint, head, out / "selector.pt")
 
 
 @command.command()

@@ -107,7 +107,13 @@ def selection_loss(model: JointSelector, inputs: tuple[torch.Tensor, ...]) -> to
     positions, patches, features, ways, mask = inputs
     logits, moves = model(positions, patches, features, mask)
     reach = model.config.reach
-    targets = mask & (ways.norm(dim=-1) < reach)
+    return keep_and_move_loss(logits, moves, ways, mask & (ways.norm(dim=-1) < reach), mask, reach)
+
+
+def keep_and_move_loss(logits: torch.Tensor, moves: torch.Tensor, ways: torch.Tensor, targets: torch.Tensor,
+                       mask: torch.Tensor, reach: float) -> torch.Tensor:
+    """`selection_loss` from the joints' keep `logits` `(B,J)` and `moves` `(B,J,3)`, their `ways`
+    `(B,J,3)`, which of them are `targets` `(B,J)`, and the `mask` of real joints."""
     keeping = F.binary_cross_entropy_with_logits(logits[mask].float(), targets[mask].float())
     moving = F.smooth_l1_loss(moves[targets].float() / reach, ways[targets] / reach) if targets.any() else 0.0
     return keeping + moving
