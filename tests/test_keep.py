@@ -1,5 +1,4 @@
-"""The selector's retrained last layer: one target curve joint per artist joint, the head learning
-them, and the fingerprint that lets the heads over the selector's states outlive a new last layer."""
+"""The selector's retrained last layer: one target curve joint per artist joint, and the head learning them."""
 
 from __future__ import annotations
 
@@ -9,8 +8,6 @@ import torch
 
 from conftest import fit_briefly
 from rigcli.skeleton.examples import TURNS, RigExample
-from rigcli.skeleton.select import Selector, SelectorConfig
-from rigcli.skeleton.selector_net import JointSelector
 from rigcli.skeleton.train_keep import KeepHead, keep_loss, make_batch, one_to_one_targets
 
 REACH = 0.0625
@@ -44,13 +41,6 @@ def test_a_keep_head_learns_to_keep_the_one_curve_joint_an_artist_joint_makes_a_
     batch = make_batch([example], [one_to_one_targets(joints[0], artist[0], REACH)])
     assert fit_briefly(head, keep_loss, batch, 300, 3e-2) < 0.1
     with torch.no_grad():
-        logits, moves = head(torch.as_tensor(hidden[0]))
+        logits, _ = head(torch.as_tensor(hidden[0]))
     assert torch.argmax(logits).item() == 2 and torch.sigmoid(logits[2]) > 0.5
 
-
-def test_a_new_last_layer_keeps_the_selectors_digest_and_a_new_trunk_does_not() -> None:
-    config = SelectorConfig(width=16, heads=2, layers=1)
-    weights = {name: value.numpy() for name, value in JointSelector(config).state_dict().items()}
-    digest = Selector(config, weights).digest()
-    assert Selector(config, dict(weights, **{"head.1.bias": weights["head.1.bias"] + 1})).digest() == digest
-    assert Selector(config, dict(weights, **{"head.0.bias": weights["head.0.bias"] + 1})).digest() != digest

@@ -17,7 +17,7 @@ from rigcli.pipeline import Rigger
 from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample
 from rigcli.skeleton.root import RootConfig, RootFinder, rooted
-from rigcli.skeleton.select import SelectorConfig
+from rigcli.skeleton.select import Selector, SelectorConfig
 from rigcli.skeleton.selector_net import JointSelector
 from rigcli.skeleton.train_root import RootHead, make_batch, root_loss
 
@@ -80,6 +80,14 @@ def test_a_root_finder_trained_on_another_selector_is_not_used(tmp_path, caplog)
     with caplog.at_level(logging.WARNING, logger="rigcli"):
         assert Rigger(selector_checkpoint=tmp_path / "other.pt").root_finder is None
     assert "trained on another joint selector" in caplog.text
+
+
+def test_a_new_last_layer_keeps_the_selectors_digest_and_a_new_trunk_does_not() -> None:
+    config = SelectorConfig(width=16, heads=2, layers=1)
+    weights = {name: value.numpy() for name, value in JointSelector(config).state_dict().items()}
+    digest = Selector(config, weights).digest()
+    assert Selector(config, dict(weights, **{"head.1.bias": weights["head.1.bias"] + 1})).digest() == digest
+    assert Selector(config, dict(weights, **{"head.0.bias": weights["head.0.bias"] + 1})).digest() != digest
 
 
 @pytest.mark.slow
