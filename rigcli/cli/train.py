@@ -58,18 +58,6 @@ def run_folder(default: str, keeps: str) -> Callable[[Callable], Callable]:
                         help=f"Run folder: checkpoints, train.log and {keeps}.")
 
 
-def head_options(selector_use: str) -> Callable[[Callable], Callable]:
-    """The options of a trainer of a head over the joint selector: which selector, and the rigs held out."""
-
-    def decorate(command: Callable) -> Callable:
-        command = click.option("--validation-percent", default=20, show_default=True,
-                               help="Rigs held out to validate on, as the selector's.")(command)
-        return click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-                            help=f"The joint selector {selector_use} [default: the shipped one].")(command)
-
-    return decorate
-
-
 @click.group(name="rig-train")
 def command() -> None:
     """Train rigcli's models with rigcli's own training code."""
@@ -98,7 +86,9 @@ def selector(data: Path, out: Path, device: str, width: int, layers: int, valida
 @command.command()
 @training_options(batch_size=32)
 @run_folder("runs/root", "the cached examples")
-@head_options("whose hidden states it reads")
+@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The joint selector whose hidden states it reads [default: the shipped one].")
+@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
 @click.option("--hidden", default=RootConfig.hidden, show_default=True)
 def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
          exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
@@ -118,7 +108,9 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
 @command.command()
 @training_options(batch_size=32)
 @run_folder("runs/keep", "the cached examples and the selector with the new head (selector.pt)")
-@head_options("whose last layer it retrains")
+@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The joint selector whose last layer it retrains [default: the shipped one].")
+@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
 def keep(data: Path, out: Path, device: str, selector: Path | None, validation_percent: int,
          exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
     """Retrain the joint selector's last layer, one curve joint per artist joint, on the artist rigs of a folder (not shards)."""
