@@ -1,4 +1,4 @@
-"""`rig-train selector|root|landmarks|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|keep|root|landmarks|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -140,6 +140,24 @@ def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden:
     joint_selector, model_config = head_setup(LandmarkConfig, "landmarks", selector, init, hidden)
     train_landmarks(data, joint_selector, out, model_config, TrainConfig(**train_options), device,
                     validation_percent=validation_percent, exclude=exclude_prefix, init=init, synth=synth)
+
+
+@command.command()
+@training_options(batch_size=32)
+@run_folder("runs/keep", "the cached examples and the selector with the new head (selector.pt)")
+@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The joint selector whose last layer it retrains [default: the shipped one].")
+@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
+def keep(data: Path, out: Path, device: str, selector: Path | None, validation_percent: int,
+         exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Retrain the joint selector's last layer, one curve joint per artist joint, on the artist rigs of a folder (not shards)."""
+    from rigcli.skeleton.select import load_selector
+    from rigcli.skeleton.train_keep import train_keep, with_keep_head
+
+    checkpoint = selector or selector_path()
+    head = train_keep(data, load_selector(checkpoint), out, TrainConfig(**train_options), device, validation_percent,
+                      exclude_prefix, init)
+    with_keep_head(checkpoint, head, out / "selector.pt")
 
 
 @command.command()
