@@ -30,10 +30,10 @@ def arm_curve() -> Skeleton:
     return Skeleton(joints, np.array([-1, 0, 1, 1, 3, 4]), ("root", "spine", "head", "a1", "a2", "a3"))
 
 
-def test_pruning_keeps_the_marked_joints_the_root_and_branch_points_and_reattaches_children() -> None:
+def test_pruning_keeps_the_marked_joints_and_the_root_and_reattaches_children() -> None:
     kept = prune(arm_curve(), np.array([0, 0, 1, 0, 0, 1], bool))
-    assert kept.names == ("root", "spine", "head", "a3")  # the spine branches, so it stays
-    assert list(kept.parents) == [-1, 0, 1, 1]  # the hand hangs from the spine
+    assert kept.names == ("root", "head", "a3")
+    assert list(kept.parents) == [-1, 0, 0]  # the head and the hand hang from the root
 
 
 def test_features_say_degree_thickness_and_distances_along_the_curve() -> None:
@@ -89,8 +89,15 @@ def test_rig_runs_the_shipped_selector_in_numpy_as_torch_runs_it() -> None:
 
 
 def test_at_least_the_two_likeliest_joints_are_kept() -> None:
-    assert list(keep_mask(np.array([0.3, 0.9, 0.02, 0.5]), 0.4)) == [False, True, False, True]
-    assert list(keep_mask(np.array([0.01, 0.04, 0.02, 0.03]), 0.05)) == [False, True, False, True]
+    apart = np.eye(4, 3)
+    assert list(keep_mask(np.array([0.3, 0.9, 0.02, 0.5]), apart, 0.4, 0.05)) == [False, True, False, True]
+    assert list(keep_mask(np.array([0.01, 0.04, 0.02, 0.03]), apart, 0.05, 0.05)) == [False, True, False, True]
+
+
+def test_a_kept_joint_drops_the_less_likely_ones_within_the_spacing() -> None:
+    joints = np.array([[0.0, 0, 0], [0.03, 0, 0], [0.06, 0, 0], [0.5, 0, 0]])
+    keep = keep_mask(np.array([0.6, 0.9, 0.7, 0.2]), joints, 0.1, 0.05)
+    assert list(keep) == [False, True, False, True]  # the likeliest of the three close ones, and the far one
 
 
 def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_path) -> None:

@@ -74,10 +74,9 @@ def spanning_tree(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
 
 
 def prune(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
-    """The skeleton kept to the joints `keep` `(J,)` marks, its root and its branch points, which
-    hold the tree together; a dropped joint's children hang from its nearest kept ancestor."""
-    degree = np.bincount(skeleton.bones.ravel(), minlength=len(skeleton))
-    keep = np.asarray(keep, bool) | (degree > 2)
+    """The skeleton kept to the joints `keep` `(J,)` marks and its root; a dropped joint's children
+    hang from its nearest kept ancestor."""
+    keep = np.array(keep, bool)
     keep[skeleton.root] = True
     index = np.cumsum(keep) - 1
     parents = []

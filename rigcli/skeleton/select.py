@@ -34,15 +34,17 @@ PATCH = 32
 
 @dataclass
 class SelectorConfig(ModelConfig):
-    """The selector's sizes, and two settings: a curve joint is a target when an artist's joint lies
+    """The selector's sizes, and three settings: a curve joint is a target when an artist's joint lies
     within `reach` (8 of 128 bins), and is moved at most that far along each axis; joints whose
     probability is above `threshold` are kept (the shipped value, so that training validates with
-    it; `rig-train export --threshold` sets another, chosen on held-out artist rigs)."""
+    it; `rig-train export --threshold` sets another, chosen on held-out artist rigs), but for those
+    within `spacing` of a likelier kept joint."""
 
     layers: int = 4
     frequencies: int = 8
     reach: float = 0.0625
     threshold: float = 0.05
+    spacing: float = 0.05
 
 
 def joint_features(curve: Skeleton, cloud: np.ndarray) -> np.ndarray:
@@ -85,19 +87,25 @@ def joint_patches(joints: np.ndarray, cloud: np.ndarray) -> np.ndarray:
     return patches.reshape(len(joints), -1).astype(np.float32)
 
 
-def keep_mask(probabilities: np.ndarray, threshold: float) -> np.ndarray:
-    """`(J,)` True for the joints whose keep probability is above `threshold`, and at least the two
-    likeliest: a blob's one kept joint would leave no bone to skin it with."""
-    keep = probabilities > threshold
+def keep_mask(probabilities: np.ndarray, joints: np.ndarray, threshold: float, spacing: float) -> np.ndarray:
+    """`(J,)` True for the joints of `joints` `(J,3)` whose keep probability is above `threshold` and
+    that lie no nearer than `spacing` to a likelier kept one (artists put one joint where the curve
+    skeleton may put several), and at least the two likeliest: a blob's one kept joint would leave
+    no bone to skin it with."""
+    keep = np.zeros(len(joints), bool)
+    for joint in np.argsort(-probabilities):
+        if probabilities[joint] > threshold and not (np.linalg.norm(joints[keep] - joints[joint], axis=1) < spacing).any():
+            keep[joint] = True
     if keep.sum() < 2:
         keep[np.argsort(probabilities)[-2:]] = True
     return keep
 
 
-def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, threshold: float) -> Skeleton:
-    """The curve skeleton, each joint moved, kept to the joints `keep_mask` marks, its root and its branch
-    points."""
-    return prune(Skeleton(curve.joints + moves, curve.parents, curve.names), keep_mask(probabilities, threshold))
+def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, config: SelectorConfig) -> Skeleton:
+    """The curve skeleton, each joint moved, kept to the joints `keep_mask` marks at the `config`'s
+    threshold and spacing, and its root."""
+    moved = Skeleton(curve.joints + moves, curve.parents, curve.names)
+    return prune(moved, keep_mask(probabilities, moved.joints, config.threshold, config.spacing))
 
 
 def joint_inputs(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> tuple[np.ndarray, ...]:
@@ -112,7 +120,7 @@ def joint_inputs(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int 
 def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
     """The curve skeleton as the model keeps and moves it."""
     probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))
-    return move_and_keep(curve, probabilities, moves, model.config.threshold)
+    return move_and_keep(curve, probabilities, moves, model.config)
 
 
 class Selector:

@@ -24,7 +24,7 @@ from rigcli.errors import RigcliError
 from rigcli.eval.skeleton import chamfer
 from rigcli.io.atomic import atomic_output
 from rigcli.skeleton.examples import TURNS, RigExample, load_rig_examples
-from rigcli.skeleton.select import Selector, keep_mask
+from rigcli.skeleton.select import Selector, SelectorConfig, keep_mask
 from rigcli.skeleton.selector_net import pad
 from rigcli.skeleton.train_selector import keep_and_move_loss
 from rigcli.training import TrainConfig, train
@@ -80,21 +80,22 @@ def keep_loss(model: KeepHead, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor
     return keep_and_move_loss(*model(hidden), ways, targets, mask, model.reach)
 
 
-def kept_scores(model: KeepHead, examples: list[RigExample], threshold: float) -> tuple[float, float]:
-    """The mean count of curve joints kept, unturned, at `threshold` (before pruning keeps the
-    branch points too) and their mean CD-J2J x100 to the artist's joints, moved."""
+def kept_scores(model: KeepHead, examples: list[RigExample], config: SelectorConfig) -> tuple[float, float]:
+    """The mean count of curve joints kept, unturned, at the `config`'s threshold and spacing (before
+    pruning keeps the root too) and their mean CD-J2J x100 to the artist's joints, moved."""
     counts, distances = [], []
     device = next(model.parameters()).device
     with torch.no_grad():
         for example in examples:
             logits, moves = (t.cpu().numpy() for t in model(torch.as_tensor(example.hidden[0], device=device)))
-            keep = keep_mask(1 / (1 + np.exp(-logits)), threshold)
+            moved = example.joints[0] + moves
+            keep = keep_mask(1 / (1 + np.exp(-logits)), moved, config.threshold, config.spacing)
             counts.append(keep.sum())
-            distances.append(100 * chamfer(example.joints[0][keep] + moves[keep], example.artist[0]))
+            distances.append(100 * chamfer(moved[keep], example.artist[0]))
     return float(np.mean(counts)), float(np.mean(distances))
 
 
-def validation(examples: list[RigExample], targets: list[np.ndarray], threshold: float):
+def validation(examples: list[RigExample], targets: list[np.ndarray], config: SelectorConfig):
     batch = make_batch(examples, targets)
 
     def validate(model: KeepHead) -> dict[str, float]:
@@ -102,7 +103,7 @@ def validation(examples: list[RigExample], targets: list[np.ndarray], threshold:
         with torch.no_grad():
             loss = np.mean([keep_loss(model, [t.to(device) for t in batch(torch.Generator().manual_seed(i), 32)]).item()
                             for i in range(8)])
-        kept, cd_j2j = kept_scores(model, examples, threshold)
+        kept, cd_j2j = kept_scores(model, examples, config)
         return {"loss": float(loss), "kept": kept, "cd_j2j": cd_j2j}
 
     return validate
@@ -128,7 +129,7 @@ def train_keep(folder: Path, selector: Selector, out: Path, config: TrainConfig,
                                   "bias": torch.as_tensor(selector.weights["head.1.bias"])})
     pick = lambda indices: ([examples[i] for i in indices], [targets[i] for i in indices])
     return train(model, {"kind": "keep", "width": selector.config.width, "reach": reach}, make_batch(*pick(training)),
-                 validation(*pick(held_out), selector.config.threshold), config, out, device, objective=keep_loss,
+                 validation(*pick(held_out), selector.config), config, out, device, objective=keep_loss,
                  init=init)
 
 

@@ -121,8 +121,8 @@ def keep_and_move_loss(logits: torch.Tensor, moves: torch.Tensor, ways: torch.Te
 
 def validation(examples: list[CurveExample]):
     """A function scoring a selector on held-out rigs (posed copies left out): its loss, and CD-J2J
-    x100 in the sample's unit cube of the joints it selects at its own threshold (the one that
-    ships) next to the whole curve skeleton's."""
+    x100 in the sample's unit cube of the joints it selects at its own threshold and spacing (the
+    ones that ship) next to the whole curve skeleton's."""
     examples = [e for e in examples if not POSED.search(e.uuid) and len(e.curve) > 1]
     batch = make_batch(examples)
 
@@ -136,7 +136,7 @@ def validation(examples: list[CurveExample]):
         for example in examples:
             predicted = predict(model, example.curve.joints - example.centre, example.patches, example.features)
             try:
-                pruned_curve = move_and_keep(example.curve, *predicted, model.config.threshold)
+                pruned_curve = move_and_keep(example.curve, *predicted, model.config)
             except SkeletonError:
                 continue
             selected.append(100 * chamfer(pruned_curve.joints, example.truth))
