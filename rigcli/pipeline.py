@@ -117,8 +117,10 @@ class Rigger:
             check_overlap(mesh, given)
             return name_joints(given, self.naming)
         prepared = prepared or Prepared(mesh)
-        template = self.template_skeleton(prepared) if self.template != "none" else None
-        return template if template is not None else name_joints(self.generated_skeleton(prepared), self.naming)
+        with stage("skeleton"):
+            states = self.selector_states(prepared) if self.template != "none" else None
+            template = self.template_skeleton(prepared.mesh, states) if states is not None else None
+            return template if template is not None else name_joints(self.generated_skeleton(prepared, states), self.naming)
 
     def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
         """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where the
@@ -139,40 +141,45 @@ class Rigger:
                 return skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
             return refiner(mesh.vertices, mesh.faces, skeleton, solid=solid)
 
-    def generated_skeleton(self, prepared: Prepared) -> Skeleton:
-        """The learned skeleton of the prepared mesh, or with `generator` "geometric" its simplified
-        curve skeleton (no model; see rigcli.skeleton.geometric), its joints numbered in `ordering`."""
+    def generated_skeleton(self, prepared: Prepared, states: tuple | None = None) -> Skeleton:
+        """The learned skeleton of the prepared mesh (from its `selector_states` where they are made
+        already), or with `generator` "geometric" its simplified curve skeleton (no model; see
+        rigcli.skeleton.geometric), its joints numbered in `ordering`."""
         from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 
-        mesh, solid = prepared.mesh, prepared.solid(RESOLUTION)
         if self.generator == "geometric":
-            with stage("skeleton"):
-                return ordered(geometric_skeleton(mesh.vertices, mesh.faces, solid=solid), self.ordering)
+            mesh = prepared.mesh
+            return ordered(geometric_skeleton(mesh.vertices, mesh.faces, solid=prepared.solid(RESOLUTION)), self.ordering)
         # Imported here: rigging to a given skeleton, or to the curve skeleton, never needs the selector.
         from rigcli.skeleton.generate import learned_skeleton
 
+        states = states or self.selector_states(prepared)
+        return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
+
+    def selector_states(self, prepared: Prepared) -> tuple:
+        """The prepared mesh's `selector_states` (rigcli.skeleton.generate), which the learned
+        skeleton and the template are both made from."""
+        from rigcli.skeleton.generate import selector_states
+        from rigcli.skeleton.geometric import RESOLUTION
+
         selector = self.joint_selector
         points = prepared.points(selector.config.points, self.seed)
-        with stage("skeleton"):
-            return ordered(learned_skeleton(mesh, selector, self.seed, points, solid, self.root_finder), self.ordering)
+        return selector_states(prepared.mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
 
-    def template_skeleton(self, prepared: Prepared) -> Skeleton | None:
-        """Mixamo's skeleton of the prepared mesh, placed by the landmark finder; with `template`
-        "auto" only where the finder takes the mesh for a humanoid (else None)."""
-        from rigcli.skeleton.geometric import RESOLUTION
-        from rigcli.skeleton.template import humanoid_states, placed_template
+    def template_skeleton(self, mesh: Mesh, states: tuple) -> Skeleton | None:
+        """Mixamo's skeleton of the prepared `mesh`, placed by the landmark finder from its
+        `selector_states`; with `template` "auto" only where the finder takes the mesh for a
+        humanoid (else None)."""
+        from rigcli.skeleton.template import placed_template
 
-        mesh, selector, finder = prepared.mesh, self.joint_selector, self.landmark_finder
-        points = prepared.points(selector.config.points, self.seed)
-        with stage("skeleton"):
-            hidden, curve, cube = humanoid_states(mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
-            if self.template == "auto":
-                likelihood = finder.humanoid(hidden)
-                if likelihood < finder.config.threshold:
-                    log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
-                    return None
-                log.info("template: mixamo (a humanoid at %.2f)", likelihood)
-            return placed_template(mesh, selector, finder, hidden, curve, cube)
+        finder = self.landmark_finder
+        if self.template == "auto":
+            likelihood = finder.humanoid(states[0])
+            if likelihood < finder.config.threshold:
+                log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
+                return None
+            log.info("template: mixamo (a humanoid at %.2f)", likelihood)
+        return placed_template(mesh, self.joint_selector, finder, states)
 
     @cached_property
     def landmark_finder(self) -> LandmarkFinder:

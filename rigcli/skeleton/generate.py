@@ -14,20 +14,29 @@ from rigcli.skeleton.root import RootFinder, rooted
 from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
 
 
-def learned_skeleton(
+def selector_states(
     mesh: Mesh,
     selector: Selector,
     seed: int = 0,
     points: tuple[np.ndarray, UnitCube] | None = None,
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,
-    root_finder: RootFinder | None = None,
-) -> Skeleton:
-    """The curve skeleton of `mesh` kept to the joints the selector says an artist would place, each
-    moved where it says, and rooted where `root_finder` says (else at the curve skeleton's root).
-    `points` and `solid` are the mesh's, where they are made already (see `selector_inputs`)."""
+) -> tuple[np.ndarray, Skeleton, UnitCube]:
+    """What the learned heads read of `mesh`: its curve joints' selector states `(J,width)` (the
+    selector's own head, the root finder and the landmark finder read them), the curve skeleton in
+    the paper's frame, and the unit cube that maps it back. `points` and `solid` are the mesh's,
+    where they are made already (see `selector_inputs`)."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
-    hidden = selector.hidden(*joint_inputs(selector, curve, cloud, seed))
-    selected = move_and_keep(curve, *selector.decide(hidden), selector.config.threshold)
+    return selector.hidden(*joint_inputs(selector, curve, cloud, seed)), curve, cube
+
+
+def learned_skeleton(
+    selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None
+) -> Skeleton:
+    """The curve skeleton of a mesh's `selector_states` kept to the joints the selector says an
+    artist would place, each moved where it says, and rooted where `root_finder` says (else at the
+    curve skeleton's root), in the mesh's frame."""
+    hidden, curve, cube = states
+    selected = move_and_keep(curve, *selector.decide(hidden), selector.config)
     if root_finder is not None:
         selected = rooted(selected, root_finder.position(hidden, curve.joints), root_finder.config.snap)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)

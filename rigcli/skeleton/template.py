@@ -17,10 +17,10 @@ from rigcli.geometry import bone_segments, point_segment_distances, segment_frac
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.generate import selector_inputs
+from rigcli.skeleton.generate import learned_skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
-from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
+from rigcli.skeleton.select import Selector
 
 ARM = ("Shoulder", "Arm", "ForeArm", "Hand")  # hanging from Spine2
 LEG = ("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End")  # hanging from Hips
@@ -108,22 +108,13 @@ def nearest_joint(skeleton: Skeleton, point: np.ndarray) -> int:
     return int(skeleton.bones[nearest, int(along[nearest] > 0.5)])
 
 
-def humanoid_states(
-    mesh: Mesh, selector: Selector, seed: int = 0, points: tuple | None = None, solid: tuple | None = None,
-) -> tuple[np.ndarray, Skeleton, UnitCube]:
-    """What the landmark finder reads of `mesh`: its curve joints' selector states `(J,width)`, the
-    curve skeleton in the paper's frame, and the unit cube that maps it back (see `selector_inputs`)."""
-    cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
-    return selector.hidden(*joint_inputs(selector, curve, cloud, seed)), curve, cube
-
-
-def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder, hidden: np.ndarray, curve: Skeleton,
-                    cube: UnitCube) -> Skeleton:
-    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from `humanoid_states`, with the
-    parts of the selector's skeleton it does not reach."""
+def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
+                    states: tuple[np.ndarray, Skeleton, UnitCube]) -> Skeleton:
+    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `selector_states`, with
+    the parts of the selector's skeleton it does not reach."""
+    hidden, curve, cube = states
     landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, curve.joints)))))
     template = mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices)
-    selected = move_and_keep(curve, *selector.decide(hidden), selector.config.threshold)
-    generated = Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
+    generated = learned_skeleton(selector, states)
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
