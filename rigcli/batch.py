@@ -223,6 +223,9 @@ class Worker:
             if self.settings.generate and self.rigger.generator == "learned":
                 self.rigger.joint_selector
                 self.rigger.root_finder
+            if self.settings.generate and self.rigger.template != "none":
+                self.rigger.joint_selector
+                self.rigger.landmark_finder
             if self.rigger.up == "auto":
                 self.rigger.up_scorer
         except ModelMissing as error:

@@ -253,6 +253,7 @@ def test_a_missing_model_exits_2_before_any_work(tmp_path: Path) -> None:
         ("no meshes", 1, "--recursive"),
         ("unknown format", 2, "choose from"),
         ("output is input", 1, "must not be the input"),
+        ("skeletons and template", 2, "--template"),
     ],
 )
 @pytest.mark.slow
@@ -263,6 +264,7 @@ def test_bad_arguments_are_one_line(tmp_path: Path, case: str, code: int, words:
         "no meshes": (inputs, "-o", tmp_path / "out"),
         "unknown format": (inputs, "-o", tmp_path / "out", "--format", "glb,usdz"),
         "output is input": (inputs, "-o", inputs, "--recursive"),
+        "skeletons and template": (inputs, "-o", tmp_path / "out", "--skeletons", inputs, "--template", "mixamo"),
     }[case]
     result = rig_batch(*args)
     assert result.returncode == code, result.stderr

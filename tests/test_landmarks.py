@@ -3,6 +3,7 @@ it learns from, sides, and the template skeleton on real humanoids."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -146,6 +147,19 @@ def test_a_given_skeleton_and_a_template_together_are_a_usage_error(tmp_path: Pa
                              "--skeleton", str(RIGGED / "khronos_CesiumMan_rig.txt"), "--template", "mixamo",
                              "-o", str(tmp_path / "man.glb")], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and "--template" in result.stderr and not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_rig_batch_template_mixamo_gives_each_humanoid_mixamos_skeleton(tmp_path: Path) -> None:
+    (tmp_path / "in").mkdir()
+    shutil.copy(RIGGED / "khronos_CesiumMan.obj", tmp_path / "in" / "man.obj")
+    result = subprocess.run([sys.executable, "-m", "rigcli.cli.batch", str(tmp_path / "in"), "-o", str(tmp_path / "out"),
+                             "--template", "mixamo", "--workers", "1"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    gltf = pygltflib.GLTF2().load(str(tmp_path / "out" / "man.glb"))
+    assert sorted(gltf.nodes[j].name for j in gltf.skins[0].joints) == sorted(MIXAMO)
 
 
 @pytest.mark.slow

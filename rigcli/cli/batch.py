@@ -66,13 +66,15 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 @rigger_options
 def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str, ordering: str,
-            generator: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
+            generator: str, template: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None, motion_path: Path | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.
 
     Exit code 0 when every file is rigged (now or, with --skip-existing, before), 1 when any failed
     or timed out (see --report), 2 when a model it needs is not installed or Ray is missing.
     """
+    if skeletons is not None and template != "none":
+        raise click.UsageError("--skeletons and --template both give the skeletons: choose one")
     if report is not None:
         check_writable(report)
     tasks = plan(in_dir, out_dir, [FORMATS[name] for name in formats], recursive, skeletons)
@@ -88,7 +90,7 @@ def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str]
 
         motion = read_bvh(motion_path)
         motion_roles(motion)  # a clip that is no humanoid's fails before any file is rigged
-    settings = WorkerSettings({"ordering": ordering, "generator": generator, "up": up},
+    settings = WorkerSettings({"ordering": ordering, "generator": generator, "up": up, "template": template},
                               generate=skeletons is None, motion=motion)
     start = time.perf_counter()
     try:

@@ -6,11 +6,11 @@ from collections.abc import Callable
 
 import click
 
-from rigcli.choices import GENERATORS, ORDERINGS, UPS
+from rigcli.choices import GENERATORS, ORDERINGS, TEMPLATES, UPS
 
 
 def rigger_options(command: Callable) -> Callable:
-    """Add --up, --ordering and --generator, the settings of a `Rigger`."""
+    """Add --up, --ordering, --generator and --template, the settings of a `Rigger`."""
     options = [
         click.option("--up", type=click.Choice(UPS), default="y", show_default=True,
                      help="The input's up axis, turned to +Y before rigging; auto: the up-axis model guesses it. "
@@ -20,6 +20,9 @@ def rigger_options(command: Callable) -> Callable:
         click.option("--generator", type=click.Choice(GENERATORS), default="learned", show_default=True,
                      help="Skeleton: the curve skeleton thinned and moved by the learned joint selector, "
                           "or the geometric curve skeleton alone (no model)."),
+        click.option("--template", type=click.Choice(TEMPLATES), default="none", show_default=True,
+                     help="mixamo: Mixamo's humanoid skeleton (mixamorig:Hips, ...), placed by the landmark model; "
+                          "auto: that on a humanoid, else the generated skeleton."),
     ]
     for option in reversed(options):  # click lists options in the order their decorators are written
         command = option(command)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from rigcli.choices import NAMINGS, SUFFIXES, TEMPLATES
+from rigcli.choices import NAMINGS, SUFFIXES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
@@ -35,9 +35,6 @@ log = logging.getLogger("rigcli")
                    "(.glb, .gltf and .fbx outputs).")
 @click.option("--names", "naming", type=click.Choice(NAMINGS), default="generic", show_default=True,
               help="Joint names: as they are, or Mixamo's humanoid names (mixamorig:Hips, ...) for retargeting.")
-@click.option("--template", type=click.Choice(TEMPLATES), default="none", show_default=True,
-              help="mixamo: Mixamo's humanoid skeleton (mixamorig:Hips, ...), placed by the landmark model; "
-                   "auto: that on a humanoid, else the generated skeleton.")
 @click.option("--preview", type=click.Path(path_type=Path),
               help="Also render the rig, front and side, weights as colours, to this image (.png, .jpg).")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
