@@ -7,13 +7,15 @@ divide the way from the hips to the chest's top in three; the top of the head an
 toes, which no curve joint reaches, are where the mesh ends above the head and ahead of each toe.
 What the template does not reach of the generated skeleton (a tail, wings, a cape) joins it as
 chains below the template joint nearest where each part leaves the body, named after that joint.
+Hands with separable fingers get Mixamo's fingers, read from the mesh: the pieces of it beyond the
+palm that end within a hand's reach.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from rigcli.geometry import bone_segments, point_segment_distances, segment_fractions
+from rigcli.geometry import bone_segments, point_segment_distances, segment_fractions, unit
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
@@ -21,6 +23,7 @@ from rigcli.skeleton.generate import learned_skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector
+from rigcli.skinning.parts import connected_parts, weld
 
 ARM = ("Shoulder", "Arm", "ForeArm", "Hand")  # hanging from Spine2
 LEG = ("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End")  # hanging from Hips
@@ -35,6 +38,9 @@ ROLES = tuple(role for role, _ in TEMPLATE)
 LEVEL = np.array([1.0, 0.0, 1.0])  # keeps the horizontal part of a Y-up direction
 FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads it
 EXTRA_REACH = 0.1  # of the diagonal: generated joints farther from every template bone are an extra part
+FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")  # Mixamo's, each 1..3 and a tip, 4
+HAND_REACH = 1.5  # of the forearm's length: how far from the wrist a finger may end
+PALMS = np.linspace(0.2, 1.0, 9)  # of the forearm's length: the palm sizes tried, where the fingers part
 
 
 def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
@@ -108,13 +114,78 @@ def nearest_joint(skeleton: Skeleton, point: np.ndarray) -> int:
     return int(skeleton.bones[nearest, int(along[nearest] > 0.5)])
 
 
+def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) -> Skeleton:
+    """`template` with Mixamo's fingers (`mixamorig:LeftHandThumb1`..`4`, `Index`, ...) below each
+    hand whose mesh (`vertices`, `faces`) has 3 to 5 separable fingers; other hands are left as they are."""
+    vertex_of = weld(vertices)[1]
+    welded = vertices[np.unique(vertex_of, return_index=True)[1]]  # one vertex of each point, in the mesh's frame
+    faces = vertex_of[faces]
+    at = dict(zip(template.names, template.joints))
+    joints, parents, names = list(template.joints), list(template.parents), list(template.names)
+    for side in SIDES:
+        hand = PREFIX + side + "Hand"
+        chains = finger_chains(at[hand], at[PREFIX + side + "ForeArm"], welded, faces)
+        for finger, chain in zip(FINGERS, chains):
+            for i, joint in enumerate(chain):
+                parents.append(names.index(hand) if i == 0 else len(joints) - 1)
+                joints.append(joint)
+                names.append(f"{hand}{finger}{i + 1}")
+    return Skeleton(np.array(joints), np.array(parents), tuple(names))
+
+
+def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+    """Four joints, knuckle to tip, along each separable finger of the hand at `hand` (the wrist),
+    the thumb first and the others across the palm from the front; none unless there are 3 to 5.
+
+    A finger is a piece of the surface beyond a sphere round the wrist (the palm) that joins the
+    palm and ends within a hand's reach. Fingers part at different palm sizes (the thumb leaves
+    nearest the wrist, fused fingers part farther out), so each is the largest piece, over the palm
+    sizes tried, that holds the tip of one finger and no other's."""
+    length = float(np.linalg.norm(hand - forearm))
+    along = unit(hand - forearm)
+    distance = np.linalg.norm(vertices - hand, axis=1)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    pieces: set[frozenset[int]] = set()
+    for palm in PALMS * length:
+        shell = (distance > palm) & (distance <= HAND_REACH * length)
+        part = connected_parts(faces[shell[faces].all(axis=1)], len(vertices))
+        leaving = edges[shell[edges[:, 0]] & ~shell[edges[:, 1]]]
+        ends_out = set(part[leaving[distance[leaving[:, 1]] > palm, 0]].tolist())
+        joins_palm = set(part[leaving[distance[leaving[:, 1]] <= palm, 0]].tolist())
+        for label in joins_palm - ends_out:
+            piece = np.flatnonzero(shell & (part == label))
+            if distance[piece].max() - palm > 0.1 * length and (vertices[piece].mean(axis=0) - hand) @ along > 0:
+                pieces.add(frozenset(piece.tolist()))
+    tips = [piece for piece in pieces if not any(other < piece for other in pieces)]
+    best = [np.array(sorted(max((piece for piece in pieces if tip <= piece and not any(other <= piece for other in tips if other is not tip)), key=len)))
+            for tip in tips]
+    if not 3 <= len(best) <= len(FINGERS):  # two pieces are a mitten and its thumb
+        return []
+    chains = [finger_curve(vertices[piece], hand) for piece in best]
+    centres = np.array([chain.mean(axis=0) - hand for chain in chains])
+    thumb = int((centres @ FRONT - centres @ along).argmax())  # it leaves nearest the wrist, forward
+    rest = sorted(set(range(len(chains))) - {thumb}, key=lambda i: -centres[i] @ FRONT)
+    return [chains[i] for i in [thumb, *rest]]
+
+
+def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.ndarray:
+    """`joints` points evenly along a finger's `points`, from where it leaves the palm to its tip:
+    the middles of its slices by distance from the wrist, then its farthest point."""
+    distance = np.linalg.norm(points - hand, axis=1)
+    slices = np.minimum((8 * (distance - distance.min()) / max(np.ptp(distance), 1e-12)).astype(int), 7)
+    curve = np.array([points[slices == i].mean(axis=0) for i in np.unique(slices)] + [points[distance.argmax()]])
+    steps = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    wanted = np.linspace(0.0, steps[-1], joints)
+    return np.stack([np.interp(wanted, steps, curve[:, axis]) for axis in range(3)], axis=1)
+
+
 def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
                     states: tuple[np.ndarray, Skeleton, UnitCube]) -> Skeleton:
     """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `selector_states`, with
     the parts of the selector's skeleton it does not reach."""
     hidden, curve, cube = states
     landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, curve.joints)))))
-    template = mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices)
+    template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
     generated = learned_skeleton(selector, states)
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
