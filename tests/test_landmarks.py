@@ -15,8 +15,8 @@ import torch
 
 from conftest import RIGGED, SHARED, requires_shared
 from test_motion import HUMANOIDS, assert_walks_sanely
-from rigcli.data.synth.body import body_mesh
-from rigcli.data.synth.draft import VOXELS_ACROSS
+from rigcli.data.synth.body import Box, Capsule, body_mesh
+from rigcli.data.synth.draft import VOXELS_ACROSS, Draft
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.io.mesh import load_mesh
 from rigcli.models import landmarks_path
@@ -24,7 +24,7 @@ from rigcli.pipeline import Rigger
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import ROLES, mixamo_skeleton, with_extra_parts
+from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
@@ -186,11 +186,8 @@ def test_a_part_the_template_does_not_reach_hangs_below_the_joint_nearest_where_
 @pytest.mark.slow
 @pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
 def test_a_tailed_humanoids_template_is_mixamos_skeleton_with_the_tail_as_an_extra_chain() -> None:
-    draft = sample_humanoid(np.random.default_rng(11))  # in the T pose, with a tail
+    draft, mesh = procedural_humanoid(11)  # in the T pose, with a tail
     assert "tail" in draft.tags
-    lows, highs = zip(*(shape.bounds() for shape in draft.shapes))
-    extent = float((np.max(highs, axis=0) - np.min(lows, axis=0)).max())
-    mesh = Mesh.from_arrays(*body_mesh(draft.shapes, voxel=extent / VOXELS_ACROSS, blend=draft.blend))  # facing +Z
     skeleton = Rigger(template="mixamo").skeleton(mesh)
     assert skeleton.names[: len(MIXAMO)] == MIXAMO and list(skeleton.parents[: len(MIXAMO)]) == MIXAMO_PARENTS
     extra = skeleton.names[len(MIXAMO):]
@@ -199,3 +196,74 @@ def test_a_tailed_humanoids_template_is_mixamos_skeleton_with_the_tail_as_an_ext
     tail = [name for name in extra if name.startswith(("mixamorig:Hips_", "mixamorig:Spine_", "mixamorig:RightUpLeg_",
                                                       "mixamorig:LeftUpLeg_"))]
     assert len(tail) >= 2  # the tail leaves the body by the hips
+
+
+def procedural_humanoid(seed: int) -> tuple[Draft, Mesh]:
+    """The procedural humanoid of `seed` and its mesh, facing +Z."""
+    draft = sample_humanoid(np.random.default_rng(seed))
+    lows, highs = zip(*(shape.bounds() for shape in draft.shapes))
+    extent = float((np.max(highs, axis=0) - np.min(lows, axis=0)).max())
+    return draft, Mesh.from_arrays(*body_mesh(draft.shapes, voxel=extent / VOXELS_ACROSS, blend=draft.blend))
+
+
+def hand_mesh(fingers: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A forearm along +X to a wrist at (1, 0, 0), a palm, a thumb forward (+Z) near the wrist, and
+    four fingers apart, or one mitten."""
+    shapes = [Capsule(0, np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), 0.1, 0.08),
+              Box(0, np.array([1.12, 0, 0]), np.array([0.12, 0.04, 0.16]), np.eye(3), 0.02),
+              Capsule(0, np.array([1.05, 0, 0.15]), np.array([1.15, 0, 0.35]), 0.035, 0.03)]
+    if fingers:
+        shapes += [Capsule(0, np.array([1.2, 0, z]), np.array([1.45, 0, z]), 0.03, 0.025) for z in (0.12, 0.04, -0.04, -0.12)]
+    else:
+        shapes.append(Box(0, np.array([1.32, 0, 0]), np.array([0.12, 0.035, 0.15]), np.eye(3), 0.03))
+    return body_mesh(shapes, voxel=0.012, blend=0.005)
+
+
+def test_separable_fingers_are_four_joints_from_knuckle_to_tip_thumb_first_then_across_the_palm() -> None:
+    wrist, elbow = np.array([1.0, 0, 0]), np.array([0.0, 0, 0])
+    chains = finger_chains(wrist, elbow, *hand_mesh(fingers=True))
+    assert len(chains) == 5 and all(chain.shape == (4, 3) for chain in chains)
+    thumb, *fingers = chains
+    assert np.linalg.norm(thumb[-1] - [1.15, 0, 0.38]) < 0.04  # the thumb's tip, forward
+    assert [round(float(chain[-1, 2]), 1) for chain in fingers] == [0.1, 0.0, -0.0, -0.1]
+    assert np.allclose([chain[-1, 0] for chain in fingers], 1.475, atol=0.02)  # at the fingertips
+    assert all(1.2 <= chain[0, 0] <= 1.35 for chain in fingers)  # from the knuckles
+    steps = np.linalg.norm(np.diff(fingers[0], axis=0), axis=1)
+    assert np.allclose(steps, steps.mean(), rtol=0.05)  # evenly along the finger
+    assert finger_chains(wrist, elbow, *hand_mesh(fingers=False)) == []  # a mitten and its thumb
+
+
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("seed", [50, 8, 31])  # T pose, relaxed, a robot in the A pose
+def test_a_fingered_humanoids_template_names_each_finger_mixamos_way_where_the_finger_is(seed: int) -> None:
+    draft, mesh = procedural_humanoid(seed)
+    assert "fingers" in draft.tags
+    skeleton = Rigger(template="mixamo").skeleton(mesh)
+    assert skeleton.names[: len(MIXAMO)] == MIXAMO and list(skeleton.parents[: len(MIXAMO)]) == MIXAMO_PARENTS
+    truth = dict(zip(draft.skeleton.names, draft.skeleton.joints))
+    for side in SIDES:
+        hand = skeleton.names.index(f"mixamorig:{side}Hand")
+        for finger in FINGERS:
+            chain = [skeleton.names.index(f"mixamorig:{side}Hand{finger}{i}") for i in range(1, 5)]
+            assert list(skeleton.parents[chain]) == [hand, *chain[:-1]]
+            middle = skeleton.joints[chain].mean(axis=0)
+            drawn = {name: at for name, at in truth.items() if name.startswith(side.lower() + "_")
+                     and name.rstrip("123").split("_")[-1] in {f.lower() for f in FINGERS}}
+            nearest = min(drawn, key=lambda name: np.linalg.norm(drawn[name] - middle))
+            assert nearest.startswith(f"{side.lower()}_{finger.lower()}")
+
+
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("seed", [2, 14, 16])  # a robot and humans with mittens, thumbs apart
+def test_a_mitten_handed_humanoids_template_has_no_fingers(seed: int) -> None:
+    draft, mesh = procedural_humanoid(seed)
+    assert "left_hand" in draft.skeleton.names  # the mitten's joint
+    names = Rigger(template="mixamo").skeleton(mesh).names
+    assert names[: len(MIXAMO)] == MIXAMO and not any(f"Hand{finger}" in name for name in names for finger in FINGERS)
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+@pytest.mark.parametrize("name", HUMANOIDS)
+def test_each_rigged_humanoids_template_is_exactly_mixamos_25_joints(name: str) -> None:
+    assert Rigger(template="mixamo").skeleton(load_mesh(RIGGED / f"{name}.obj")).names == MIXAMO
