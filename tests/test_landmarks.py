@@ -24,7 +24,7 @@ from rigcli.pipeline import Rigger
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, mixamo_skeleton, with_extra_parts
+from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
@@ -222,15 +222,15 @@ def hand_mesh(fingers: bool) -> tuple[np.ndarray, np.ndarray]:
 def test_separable_fingers_are_four_joints_from_knuckle_to_tip_thumb_first_then_across_the_palm() -> None:
     wrist, elbow = np.array([1.0, 0, 0]), np.array([0.0, 0, 0])
     chains = finger_chains(wrist, elbow, *hand_mesh(fingers=True))
-    assert len(chains) == 5 and all(chain.shape == (4, 3) for chain in chains)
-    thumb, *fingers = chains
+    assert list(chains) == list(FINGERS) and all(chain.shape == (4, 3) for chain in chains.values())
+    thumb, *fingers = chains.values()
     assert np.linalg.norm(thumb[-1] - [1.15, 0, 0.38]) < 0.04  # the thumb's tip, forward
     assert [round(float(chain[-1, 2]), 1) for chain in fingers] == [0.1, 0.0, -0.0, -0.1]
     assert np.allclose([chain[-1, 0] for chain in fingers], 1.475, atol=0.02)  # at the fingertips
     assert all(1.2 <= chain[0, 0] <= 1.35 for chain in fingers)  # from the knuckles
     steps = np.linalg.norm(np.diff(fingers[0], axis=0), axis=1)
     assert np.allclose(steps, steps.mean(), rtol=0.05)  # evenly along the finger
-    assert finger_chains(wrist, elbow, *hand_mesh(fingers=False)) == []  # a mitten and its thumb
+    assert finger_chains(wrist, elbow, *hand_mesh(fingers=False)) == {}  # a mitten and its thumb
 
 
 @pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
@@ -267,3 +267,13 @@ def test_a_mitten_handed_humanoids_template_has_no_fingers(seed: int) -> None:
 @pytest.mark.parametrize("name", HUMANOIDS)
 def test_each_rigged_humanoids_template_is_exactly_mixamos_25_joints(name: str) -> None:
     assert Rigger(template="mixamo").skeleton(load_mesh(RIGGED / f"{name}.obj")).names == MIXAMO
+
+
+def test_fingers_are_named_by_where_they_leave_the_hand_with_a_gap_where_one_did_not_part() -> None:
+    # reach along the forearm, and how far forward: a thumb near the wrist, then the four across
+    assert finger_names(np.array([0.05, 0.15, 0.16, 0.15, 0.13]), np.array([0.12, 0.06, 0.0, -0.06, -0.12])) == list(FINGERS)
+    # no thumb parted: the front finger is the index, not a thumb
+    assert finger_names(np.array([0.16, 0.17, 0.16]), np.array([0.06, 0.0, -0.06])) == ["Index", "Middle", "Ring"]
+    # the ring finger did not part: the last is the pinky, two steps on
+    assert finger_names(np.array([0.05, 0.15, 0.16, 0.13]), np.array([0.12, 0.06, 0.0, -0.12])) == [
+        "Thumb", "Index", "Middle", "Pinky"]

@@ -40,6 +40,7 @@ FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads i
 EXTRA_REACH = 0.1  # of the diagonal: generated joints farther from every template bone are an extra part
 FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")  # Mixamo's, each 1..3 and a tip, 4
 HAND_REACH = 1.5  # of the forearm's length: how far from the wrist a finger may end
+THUMB_REACH = 0.7  # of the other fingers' median: a thumb leaves nearer the wrist than this
 PALMS = np.linspace(0.2, 1.0, 9)  # of the forearm's length: the palm sizes tried, where the fingers part
 
 
@@ -125,7 +126,7 @@ def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) ->
     for side in SIDES:
         hand = PREFIX + side + "Hand"
         chains = finger_chains(at[hand], at[PREFIX + side + "ForeArm"], welded, faces)
-        for finger, chain in zip(FINGERS, chains):
+        for finger, chain in chains.items():
             for i, joint in enumerate(chain):
                 parents.append(names.index(hand) if i == 0 else len(joints) - 1)
                 joints.append(joint)
@@ -133,9 +134,9 @@ def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) ->
     return Skeleton(np.array(joints), np.array(parents), tuple(names))
 
 
-def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
-    """Four joints, knuckle to tip, along each separable finger of the hand at `hand` (the wrist),
-    the thumb first and the others across the palm from the front; none unless there are 3 to 5.
+def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> dict[str, np.ndarray]:
+    """Finger (`FINGERS`) -> four joints, knuckle to tip, along each separable finger of the hand
+    at `hand` (the wrist), named by `finger_names`; none unless there are 3 to 5.
 
     A finger is a piece of the surface beyond a sphere round the wrist (the palm) that joins the
     palm and ends within a hand's reach. Fingers part at different palm sizes (the thumb leaves
@@ -160,12 +161,32 @@ def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, f
     best = [np.array(sorted(max((piece for piece in pieces if tip <= piece and not any(other <= piece for other in tips if other is not tip)), key=len)))
             for tip in tips]
     if not 3 <= len(best) <= len(FINGERS):  # two pieces are a mitten and its thumb
-        return []
+        return {}
     chains = [finger_curve(vertices[piece], hand) for piece in best]
     centres = np.array([chain.mean(axis=0) - hand for chain in chains])
-    thumb = int((centres @ FRONT - centres @ along).argmax())  # it leaves nearest the wrist, forward
-    rest = sorted(set(range(len(chains))) - {thumb}, key=lambda i: -centres[i] @ FRONT)
-    return [chains[i] for i in [thumb, *rest]]
+    named = dict(zip(finger_names(centres @ unit(hand - forearm), centres @ FRONT), chains))
+    return {finger: named[finger] for finger in FINGERS if finger in named}
+
+
+def finger_names(reach: np.ndarray, front: np.ndarray) -> list[str]:
+    """The names of fingers whose middles lie `reach` beyond the wrist along the forearm and
+    `front` ahead of it: the thumb the one forward and nearest the wrist, where one leaves the hand
+    much nearer the wrist than the others; the others in order across the palm from the front,
+    a gap twice the narrowest between two of them where a finger did not part."""
+    thumb = int((front - reach).argmax())
+    others = np.delete(np.arange(len(reach)), thumb)
+    if len(reach) < len(FINGERS) and reach[thumb] > THUMB_REACH * np.median(reach[others]):
+        thumb, others = None, np.arange(len(reach))
+    others = others[np.argsort(-front[others])]
+    slots = np.arange(len(others))
+    gaps = -np.diff(front[others])
+    if len(others) >= 3 and gaps.min() > 0:
+        spaced = np.concatenate([[0], np.cumsum(np.round(gaps / gaps.min()))]).astype(int)
+        slots = spaced if spaced[-1] < len(FINGERS) - 1 else slots
+    names = dict(zip(others.tolist(), (FINGERS[1 + slot] for slot in slots)))
+    if thumb is not None:
+        names[thumb] = FINGERS[0]
+    return [names[i] for i in range(len(reach))]
 
 
 def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.ndarray:
