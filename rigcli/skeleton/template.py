@@ -135,8 +135,20 @@ def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) ->
 
 
 def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> dict[str, np.ndarray]:
-    """Finger (`FINGERS`) -> four joints, knuckle to tip, along each separable finger of the hand
-    at `hand` (the wrist), named by `finger_names`; none unless there are 3 to 5.
+    """Finger (`FINGERS`) -> four joints, knuckle to tip, along each separable finger
+    (`finger_pieces`) of the hand at `hand` (the wrist), named by `finger_names`; none unless
+    there are 3 to 5."""
+    pieces = finger_pieces(hand, forearm, vertices, faces)
+    if not 3 <= len(pieces) <= len(FINGERS):  # two pieces are a mitten and its thumb
+        return {}
+    chains = [finger_curve(vertices[piece], hand) for piece in pieces]
+    centres = np.array([chain.mean(axis=0) - hand for chain in chains])
+    named = dict(zip(finger_names(centres @ unit(hand - forearm), centres @ FRONT), chains))
+    return {finger: named[finger] for finger in FINGERS if finger in named}
+
+
+def finger_pieces(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+    """The vertices of each finger of the hand at `hand`, its forearm's elbow at `forearm`.
 
     A finger is a piece of the surface beyond a sphere round the wrist (the palm) that joins the
     palm and ends within a hand's reach. Fingers part at different palm sizes (the thumb leaves
@@ -155,17 +167,15 @@ def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, f
         joins_palm = set(part[leaving[distance[leaving[:, 1]] <= palm, 0]].tolist())
         for label in joins_palm - ends_out:
             piece = np.flatnonzero(shell & (part == label))
-            if distance[piece].max() - palm > 0.1 * length and (vertices[piece].mean(axis=0) - hand) @ along > 0:
+            long_enough = distance[piece].max() - palm > 0.1 * length  # not a knuckle's bump
+            if long_enough and (vertices[piece].mean(axis=0) - hand) @ along > 0:
                 pieces.add(frozenset(piece.tolist()))
     tips = [piece for piece in pieces if not any(other < piece for other in pieces)]
-    best = [np.array(sorted(max((piece for piece in pieces if tip <= piece and not any(other <= piece for other in tips if other is not tip)), key=len)))
-            for tip in tips]
-    if not 3 <= len(best) <= len(FINGERS):  # two pieces are a mitten and its thumb
-        return {}
-    chains = [finger_curve(vertices[piece], hand) for piece in best]
-    centres = np.array([chain.mean(axis=0) - hand for chain in chains])
-    named = dict(zip(finger_names(centres @ unit(hand - forearm), centres @ FRONT), chains))
-    return {finger: named[finger] for finger in FINGERS if finger in named}
+    fingers = []
+    for tip in tips:
+        alone = [piece for piece in pieces if tip <= piece and not any(other <= piece for other in tips if other is not tip)]
+        fingers.append(np.array(sorted(max(alone, key=len))))
+    return fingers
 
 
 def finger_names(reach: np.ndarray, front: np.ndarray) -> list[str]:
@@ -203,7 +213,7 @@ def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.nd
 def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
                     states: tuple[np.ndarray, Skeleton, UnitCube]) -> Skeleton:
     """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `selector_states`, with
-    the parts of the selector's skeleton it does not reach."""
+    the fingers its hands have apart and the parts of the selector's skeleton it does not reach."""
     hidden, curve, cube = states
     landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, curve.joints)))))
     template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
