@@ -32,8 +32,8 @@ from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
 from rigcli.rig import Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS
-from rigcli.skeleton.names import PREFIX, SIDES, SPINE, humanoid_roles
-from rigcli.skeleton.train_landmarks import humanoid_names, landmark_joints
+from rigcli.skeleton.names import PREFIX, SIDES, SPINE
+from rigcli.skeleton.train_landmarks import humanoid_names, landmark_joints, shape_landmark_joints
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 MAIN = ("Hips", "Spine2", "Neck", "Head", *(side + part for part in ("Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot")
@@ -44,12 +44,10 @@ METHODS = {"template mixamo": {"template": "mixamo"}, "generated + names mixamo"
 def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
     """Role -> the artist's joint position, the character's left at +X, and whether the names or
     the shape gave the roles."""
-    joints = landmark_joints(truth.names, truth.parents)
-    if joints is not None:
-        found, source = {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0}, "names"
-    else:
-        roles = humanoid_roles(truth.joints, truth.parents) or {}
-        found, source = named_positions(truth.joints, [PREFIX + roles.get(j, "") for j in range(len(truth))]), "shape"
+    joints, source = landmark_joints(truth.names, truth.parents), "names"
+    if joints is None:
+        joints, source = shape_landmark_joints(truth.joints, truth.parents), "shape"
+    found = {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0} if joints is not None else {}
     if not found:
         return found, "none"
     if "LeftUpLeg" in found and found["LeftUpLeg"][0] < found["RightUpLeg"][0]:

@@ -25,7 +25,7 @@ from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.template import ROLES, mixamo_skeleton, with_extra_parts
-from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints
+from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints, shape_landmark_joints
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
 MIXAMO = tuple("mixamorig:" + name for name in (
@@ -83,6 +83,16 @@ def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine
     assert joints["LeftToeBase"] == -1
     assert landmark_joints(("root", "a", "b"), np.array([-1, 0, 1])) is None
 
+
+
+def test_a_humanoid_whose_names_do_not_map_has_the_same_landmarks_from_its_shape() -> None:
+    skeleton = sample_humanoid(np.random.default_rng(2)).skeleton
+    by_names = landmark_joints(skeleton.names, skeleton.parents)
+    assert by_names is not None and (by_names >= 0).sum() >= 15
+    assert landmark_joints(tuple(f"bone{j}" for j in range(len(skeleton.names))), skeleton.parents) is None
+    np.testing.assert_array_equal(shape_landmark_joints(skeleton.joints, skeleton.parents), by_names)
+    chain = np.array([[0, y, 0] for y in range(5)], float)
+    assert shape_landmark_joints(chain, np.array([-1, 0, 1, 2, 3])) is None
 
 def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:
     landmarks = {"Hips": [0, 1.0, 0], "Spine2": [0, 1.4, 0], "Neck": [0, 1.5, 0], "Head": [0, 1.6, 0]}

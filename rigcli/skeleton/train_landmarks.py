@@ -3,7 +3,8 @@
 Each rig is a `RigExample` (examples.py), cached in the run folder, and so are procedural humanoids
 and other procedural models (rigcli.data.synth) added to them. A humanoid's landmarks are its skeleton's joints that
 retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; an artist's humanoid whose
-names do not give the main ones teaches only the humanoid likelihood. Humanoids are the rigs
+names do not give the main ones has them from its skeleton's shape (rigcli.skeleton.names), and one
+whose shape does not either teaches only the humanoid likelihood. Humanoids are the rigs
 MANIFEST.tsv files as such, and the procedural ones. The landmark loss is the distance from each landmark to the
 artist's joint as a share of the mesh's bounding-box diagonal, each pair in its nearer order.
 """
@@ -28,7 +29,8 @@ from rigcli.export.retarget import NEEDED, named_roles
 from rigcli.models import read_checkpoint
 from rigcli.skeleton.examples import TURNS, RigExample, example_of, load_rig_examples
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
-from rigcli.skeleton.names import SPINE
+from rigcli.skeleton.frames import from_paper_frame
+from rigcli.skeleton.names import SPINE, humanoid_roles
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
 from rigcli.training import TrainConfig, train
@@ -66,14 +68,25 @@ class LandmarkHead(nn.Module):
 
 def landmark_joints(names: tuple[str, ...], parents: np.ndarray) -> np.ndarray | None:
     """`(L,)` the artist's joint at each landmark (-1 where none is named), or None when the names
-    do not give a humanoid's main joints. The chest top is the highest spine joint named."""
+    do not give a humanoid's main joints."""
     try:
-        roles = named_roles(names, parents)
+        return at_landmarks(named_roles(names, parents))
     except InputError:
         return None
+
+
+def shape_landmark_joints(joints: np.ndarray, parents: np.ndarray) -> np.ndarray | None:
+    """`(L,)` the joint at each landmark that the skeleton's shape gives (rigcli.skeleton.names;
+    `joints` `(K,3)` Y-up), -1 where it gives none, or None when it is not a humanoid's."""
+    roles = humanoid_roles(joints, parents)
+    return at_landmarks({role: j for j, role in roles.items()}) if roles else None
+
+
+def at_landmarks(roles: dict[str, int]) -> np.ndarray:
+    """`(L,)` the joint of each landmark's role, -1 where none; the chest top is the highest spine joint."""
     spine = [roles[name] for name in SPINE if name in roles]
     if spine:
-        roles["Spine2"] = spine[-1]
+        roles = {**roles, "Spine2": spine[-1]}
     return np.array([roles.get(landmark, -1) for landmark in LANDMARKS])
 
 
@@ -84,8 +97,11 @@ def humanoid_names(folder: Path) -> set[str]:
 
 
 def targets(examples: list[RigExample], humanoids: set[str]) -> list[np.ndarray | None]:
-    """Each example's `landmark_joints`, None for a non-humanoid or one whose names do not map."""
-    return [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
+    """Each example's `landmark_joints`, else its `shape_landmark_joints`; None for a non-humanoid
+    or one that neither maps."""
+    found = [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
+    return [shape_landmark_joints(from_paper_frame(e.artist[0]), e.parents) if j is None and e.name in humanoids else j
+            for e, j in zip(examples, found)]
 
 
 def synth_examples(selector: Selector, count: int, cache: Path) -> tuple[list[RigExample], list[RigExample]]:
