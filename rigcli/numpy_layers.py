@@ -27,6 +27,12 @@ def gelu(x: np.ndarray) -> np.ndarray:
     return 0.5 * x * (1 + scipy.special.erf(x / np.sqrt(2))).astype(x.dtype)
 
 
+def softmax(x: np.ndarray) -> np.ndarray:
+    """The softmax over the last axis (a -inf entry gets 0)."""
+    shares = np.exp(x - x.max(axis=-1, keepdims=True))
+    return shares / shares.sum(axis=-1, keepdims=True)
+
+
 def block(weights: Weights, name: str, x: np.ndarray, heads: int) -> np.ndarray:
     """`rigcli.layers.Block` `name` on one sequence `(L, width)`: self-attention, then the MLP, each
     a residual after its LayerNorm."""
@@ -35,7 +41,6 @@ def block(weights: Weights, name: str, x: np.ndarray, heads: int) -> np.ndarray:
     key, value = np.split(linear(weights, f"{name}.attention.key_value", normed), 2, axis=-1)
     query, key, value = (t.reshape(len(x), heads, -1).transpose(1, 0, 2) for t in (query, key, value))
     scores = query @ key.transpose(0, 2, 1) / np.sqrt(query.shape[-1])
-    scores = np.exp(scores - scores.max(axis=-1, keepdims=True))
-    mixed = (scores / scores.sum(axis=-1, keepdims=True)) @ value
+    mixed = softmax(scores) @ value
     x = x + linear(weights, f"{name}.attention.out", mixed.transpose(1, 0, 2).reshape(len(x), -1))
     return x + linear(weights, f"{name}.mlp.2", gelu(linear(weights, f"{name}.mlp.0", layer_norm(weights, f"{name}.norm_mlp", x))))

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from rigcli.models import read_arrays
-from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.preprocess.orient import TWISTS, UP_AXES, candidate_views, surface_sample
 
 
@@ -48,8 +48,7 @@ def model_config(config: UpScorerConfig) -> dict:
 def up_probabilities(model: UpScorer, cloud: np.ndarray) -> np.ndarray:
     """`(6,)`: how likely each of `UP_AXES` is to be the up axis of the points with normals `cloud`."""
     scores = model.scores(candidate_views(cloud, TWISTS)).mean(axis=-1).astype(np.float64)
-    scores = np.exp(scores - scores.max())
-    return scores / scores.sum()
+    return softmax(scores)
 
 
 def detect_up(model: UpScorer, vertices: np.ndarray, faces: np.ndarray, seed: int = 0) -> tuple[str, float]:

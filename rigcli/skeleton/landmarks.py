@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigcli.models import ModelConfig, read_arrays
-from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.skeleton.names import SIDES
 
 CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
@@ -50,8 +50,7 @@ class LandmarkFinder:
         selector states `hidden` `(J,width)` and its joints `(J,3)`, in their frame."""
         weights = self.weights
         scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden))).T.astype(np.float64)
-        shares = np.exp(scores - scores.max(axis=1, keepdims=True))
-        shares /= shares.sum(axis=1, keepdims=True)
+        shares = softmax(scores)  # (L,J): over the joints
         pooled = (shares @ hidden).astype(np.float32)
         offsets = linear(weights, "offset.2", gelu(linear(weights, "offset.0", pooled))).reshape(len(LANDMARKS), -1, 3)
         own = offsets[np.arange(len(LANDMARKS)), np.arange(len(LANDMARKS))].astype(np.float64)

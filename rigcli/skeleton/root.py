@@ -18,7 +18,7 @@ import numpy as np
 
 from rigcli.geometry import segment_fractions
 from rigcli.models import ModelConfig, read_arrays
-from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.rig import Skeleton, default_names
 
 
@@ -46,8 +46,7 @@ class RootFinder:
         `(J,width)` and its joints `(J,3)`, in their frame."""
         weights = self.weights
         scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden)))[:, 0].astype(np.float64)
-        shares = np.exp(scores - scores.max())
-        shares /= shares.sum()
+        shares = softmax(scores)
         offset = linear(weights, "offset.2", gelu(linear(weights, "offset.0", (shares @ hidden).astype(np.float32))))
         return shares @ joints + self.config.offset * np.tanh(offset.astype(np.float64))
 

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse
 
 from rigcli.models import read_arrays, refiner_path
-from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.rig import Skeleton
 from rigcli.skinning.heat import THRESHOLD, Solid, Surface, bone_heat, sparse_rows
 
@@ -165,9 +165,7 @@ def on_bones(candidates: np.ndarray, real: np.ndarray, shares: np.ndarray, joint
 
 def candidate_shares(log_weights: np.ndarray, real: np.ndarray, corrections: np.ndarray) -> np.ndarray:
     """`(V,K)` the softmax over the real candidates of `log_weights + corrections`."""
-    logits = np.where(real, log_weights + corrections, -np.inf)
-    shares = np.exp(logits - logits.max(axis=1, keepdims=True))
-    return shares / shares.sum(axis=1, keepdims=True)
+    return softmax(np.where(real, log_weights + corrections, -np.inf))
 
 
 def load_refiner(path: str | os.PathLike) -> Refiner:
