@@ -23,6 +23,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
+from rigcli.errors import RigcliError
 from rigcli.models import read_checkpoint
 
 log = logging.getLogger("rigcli")
@@ -102,7 +103,7 @@ def train(
             weights, _ = read_checkpoint(init, model_config["kind"])
             missing, unexpected = model.load_state_dict(weights, strict=False)
             if unexpected:
-                raise ValueError(f"{init} has parameters this model lacks: {', '.join(unexpected)}")
+                raise RigcliError(f"{init} has parameters this model lacks: {', '.join(unexpected)}")
             if missing:
                 log.info("started from %s; new: %s", init, ", ".join(missing))
         return train_steps(model, model_config, batch, validate, config, out, device, objective)

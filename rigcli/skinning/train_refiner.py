@@ -18,6 +18,7 @@ import torch
 
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
+from rigcli.models import read_checkpoint
 from rigcli.skinning.heat import THRESHOLD, bone_heat, sparse_rows
 from rigcli.skinning.refine import (PART_SIZE, RefinerConfig, candidate_features, candidate_shares,
                                     context_features)
@@ -80,7 +81,10 @@ def mean_l1(examples: list[dict], shares: list[np.ndarray]) -> float:
 
 def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: TrainConfig,
                   exclude: tuple[str, ...] = (), device: str = "cpu", init: Path | None = None) -> Path:
-    """Train on `folder`'s rigs but the held-out ones and those whose names start with `exclude`."""
+    """Train on `folder`'s rigs but the held-out ones and those whose names start with `exclude`.
+
+    `init`, a two-pass refiner, is fine-tuned; a one-pass one is taken as the finished first pass,
+    and only the second trains."""
     names, held = split(folder, exclude)
     examples = cached_examples(folder, names, out / "cache", model_config.candidates)
     held_out = cached_examples(folder, held, out / "cache", model_config.candidates)
@@ -90,7 +94,11 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
              sum(len(e["features"]) for e in examples), len(held_out), mean_l1(held_out, prior))
     for e in examples + held_out:
         e["base"] = e["features"][..., 1]
-    train_pass(model, False, examples, held_out, config, out / "first", device, init)
+    first = read_checkpoint(init, "refiner")[0] if init is not None else {}
+    if first and not any(name.startswith("first.") for name in first):
+        model.first.load_state_dict(first)
+    else:
+        train_pass(model, False, examples, held_out, config, out / "first", device, init)
 
     model.first.requires_grad_(False)
     for e in examples + held_out:
