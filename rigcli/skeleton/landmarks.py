@@ -52,8 +52,9 @@ class LandmarkFinder:
         scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden))).T.astype(np.float64)
         shares = softmax(scores)  # (L,J): over the joints
         pooled = (shares @ hidden).astype(np.float32)
-        offsets = linear(weights, "offset.2", gelu(linear(weights, "offset.0", pooled))).reshape(len(LANDMARKS), -1, 3)
-        own = offsets[np.arange(len(LANDMARKS)), np.arange(len(LANDMARKS))].astype(np.float64)
+        last = weights["offset.2.weight"].reshape(len(LANDMARKS), 3, -1)  # each landmark's own 3 rows
+        own = np.einsum("lh,lch->lc", gelu(linear(weights, "offset.0", pooled)), last)
+        own = (own + weights["offset.2.bias"].reshape(len(LANDMARKS), 3)).astype(np.float64)
         return shares @ joints + self.config.offset * np.tanh(own)
 
     def humanoid(self, hidden: np.ndarray) -> float:

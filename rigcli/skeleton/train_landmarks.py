@@ -60,7 +60,9 @@ class LandmarkHead(nn.Module):
         scores = self.score(hidden).masked_fill(~mask[..., None], -torch.inf)
         shares = torch.softmax(scores, dim=1)  # (B,J,L): over the joints
         pooled = torch.einsum("bjl,bjc->blc", shares, hidden)
-        offsets = self.offset(pooled).reshape(len(hidden), count, count, 3)[:, torch.arange(count), torch.arange(count)]
+        last = self.offset[2]
+        offsets = torch.einsum("blh,lch->blc", self.offset[1](self.offset[0](pooled)), last.weight.view(count, 3, -1))
+        offsets = offsets + last.bias.view(count, 3)  # each landmark's offset from its own pooled state only
         positions = torch.einsum("bjl,bjc->blc", shares, joints) + self.config.offset * torch.tanh(offsets)
         mean = (hidden * mask[..., None]).sum(dim=1) / mask.sum(dim=1, keepdim=True)
         return positions, self.kind(mean)[:, 0]
