@@ -11,7 +11,8 @@ artist's joints of the same roles. The artist's roles come from the joint names 
 reads them (rigcli.export.retarget), or, where the names give none, from the skeleton's shape
 (rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
 Mixamo's Left is the character's, at +X as it faces +Z; an artist whose Left is at -X (the viewer's
-left, `godot_platformer_player`) has its sides swapped first ("mirrored").
+left, `godot_platformer_player`) has its sides swapped first ("mirrored"); one facing along X
+(`quaternius_Animated_Human`) is taken as it is.
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
     found = {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0} if joints is not None else {}
     if not found:
         return found, "none"
-    if "LeftUpLeg" in found and found["LeftUpLeg"][0] < found["RightUpLeg"][0]:
+    apart = found["LeftUpLeg"] - found["RightUpLeg"] if "LeftUpLeg" in found and "RightUpLeg" in found else np.zeros(3)
+    if apart[0] < -abs(apart[2]):  # legs apart along X, the left one at -X
         found = {other_side(role): at for role, at in found.items()}
         source += ", mirrored"
     return found, source

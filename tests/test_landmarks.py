@@ -13,12 +13,13 @@ import pygltflib
 import pytest
 import torch
 
-from conftest import RIGGED, SHARED, requires_shared
+from conftest import RIGGED, SHARED, TRAIN, requires_shared
 from test_motion import HUMANOIDS, assert_walks_sanely
 from rigcli.data.synth.body import Box, Capsule, body_mesh
 from rigcli.data.synth.draft import VOXELS_ACROSS, Draft
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
 from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
 from rigcli.rig import Mesh, Skeleton
@@ -63,6 +64,8 @@ def test_a_pair_counts_in_its_nearer_order_and_gets_its_sides_from_x() -> None:
 
 def test_mirrored_pairs_are_mirror_images_about_their_middle() -> None:
     landmarks = np.random.default_rng(0).normal(size=(len(LANDMARKS), 3))
+    landmarks[PAIRS[:, 0], 0] += 3  # the pairs apart along X, as on a humanoid facing +Z
+    landmarks[PAIRS[:, 1], 0] -= 3
     mirrored = mirrored_pairs(landmarks)
     left, right = mirrored[PAIRS[:, 0]], mirrored[PAIRS[:, 1]]
     middle = landmarks[PAIRS, 0].mean()
@@ -126,6 +129,30 @@ def test_the_template_on_a_real_humanoid_is_mixamos_skeleton_with_its_left_at_pl
     assert at["Head"][1] > at["Spine2"][1] > at["Hips"][1] > at["LeftLeg"][1] > at["LeftFoot"][1]
     assert at["HeadTop_End"][1] <= mesh.vertices[:, 1].max() + 1e-9 and at["HeadTop_End"][1] > at["Head"][1]
     assert abs(at["LeftUpLeg"][1] - at["RightUpLeg"][1]) < 0.05 * height
+
+
+def test_a_humanoid_standing_sideways_is_mirrored_across_z_with_its_left_where_it_faces() -> None:
+    landmarks = np.random.default_rng(0).normal(size=(len(LANDMARKS), 3)) * 0.1
+    landmarks[PAIRS[:, 0], 2] += 1  # the pairs apart along Z
+    landmarks[PAIRS[:, 1], 2] -= 1
+    toes = [LANDMARKS.index(side + "ToeBase") for side in SIDES]
+    for facing in (1, -1):
+        landmarks[toes, 0] = facing  # the toes ahead of the ankles, along +X or -X
+        placed = dict(zip(LANDMARKS, mirrored_pairs(sided(landmarks))))
+        assert placed["LeftHand"][2] == pytest.approx(-placed["RightHand"][2], abs=0.3)
+        assert -facing * placed["LeftHand"][2] > 0 and placed["LeftHand"][0] == placed["RightHand"][0]
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_a_humanoid_modelled_facing_x_has_its_hands_where_the_artists_are() -> None:
+    mesh = load_mesh(TRAIN / "quaternius_Animated_Human.obj")  # held out from training; faces +X, arms along Z
+    truth, _ = read_rignet(TRAIN / "quaternius_Animated_Human_rig.txt", len(mesh.vertices))
+    artist = dict(zip(LANDMARKS, truth.joints[landmark_joints(truth.names, truth.parents)]))
+    at = dict(zip(ROLES, Rigger(template="mixamo").skeleton(mesh).joints))
+    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    for hand in ("LeftHand", "RightHand"):
+        assert np.linalg.norm(at[hand] - artist[hand]) < 0.06 * diagonal
 
 
 @requires_shared

@@ -6,7 +6,8 @@ A small learned head over the joint selector's last hidden states (select.py), l
 read from the joints it weighs is the landmark; and from the mean state, how likely the body is a
 humanoid. The selector reads a body at any turn about the vertical, so it cannot tell the
 character's left from its right: each left/right pair is found as two unordered slots, and the
-sides are given afterwards in the mesh's frame, where a humanoid faces +Z with its left at +X.
+sides are given afterwards in the mesh's frame, where a humanoid faces +Z with its left at +X (or
+stands sideways, facing along X).
 """
 
 from __future__ import annotations
@@ -63,27 +64,40 @@ class LandmarkFinder:
         return float(1 / (1 + np.exp(-float(logit))))
 
 
+def left_axis(landmarks: np.ndarray) -> np.ndarray:
+    """The mesh's axis towards the character's left, from its landmarks `(L,3)` (in the mesh's
+    frame): +X where the pairs lie apart along X, as on a humanoid facing +Z; for one modelled
+    facing along X (the pairs apart along Z), -Z where its toes point +X and +Z where they point -X."""
+    spread = np.abs(landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]).sum(axis=0)
+    if spread[0] >= spread[2]:
+        return np.array([1.0, 0.0, 0.0])
+    toes, ankles = (landmarks[PAIRS[LIMB.index(part)]].mean(axis=0) for part in ("ToeBase", "Foot"))
+    return np.array([0.0, 0.0, -1.0 if toes[0] >= ankles[0] else 1.0])
+
+
 def sided(landmarks: np.ndarray) -> np.ndarray:
     """`positions`' landmarks `(L,3)`, in the mesh's frame, each pair in `LANDMARKS`' order: the
-    one on the character's left (+X) first."""
+    one on the character's left (`left_axis`) first."""
     landmarks = np.asarray(landmarks, np.float64).copy()
-    for left, right in PAIRS:
-        if landmarks[left, 0] < landmarks[right, 0]:
-            landmarks[[left, right]] = landmarks[[right, left]]
+    left = left_axis(landmarks)
+    for first, second in PAIRS:
+        if landmarks[first] @ left < landmarks[second] @ left:
+            landmarks[[first, second]] = landmarks[[second, first]]
     return landmarks
 
 
 def mirrored_pairs(landmarks: np.ndarray) -> np.ndarray:
-    """`landmarks` `(L,3)`, sided, with each pair made mirror images about the plane across X
-    through their middle: a template for a body standing symmetric, as Mixamo's rigs are, and each
-    side's error shared with the other's."""
+    """`landmarks` `(L,3)`, sided, with each pair made mirror images about the plane across
+    `left_axis` through their middle: a template for a body standing symmetric, as Mixamo's rigs
+    are, and each side's error shared with the other's."""
     landmarks = np.asarray(landmarks, np.float64).copy()
-    middle = landmarks[PAIRS, 0].mean()
-    half = (landmarks[PAIRS[:, 0], 0] - landmarks[PAIRS[:, 1], 0]) / 2
-    level = landmarks[PAIRS, 1:].mean(axis=1)
+    left = left_axis(landmarks)
+    middle = (landmarks[PAIRS] @ left).mean()
+    half = (landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]) @ left / 2
+    level = landmarks[PAIRS].mean(axis=1)
+    level += (middle - level @ left)[:, None] * left  # each pair's middle, moved onto the plane
     for side, sign in enumerate((1, -1)):
-        landmarks[PAIRS[:, side], 0] = middle + sign * half
-        landmarks[PAIRS[:, side], 1:] = level
+        landmarks[PAIRS[:, side]] = level + sign * half[:, None] * left
     return landmarks
 
 
