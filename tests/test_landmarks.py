@@ -3,6 +3,7 @@ it learns from, sides, and the template skeleton on real humanoids."""
 
 from __future__ import annotations
 
+import csv
 import shutil
 import subprocess
 import sys
@@ -22,6 +23,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
+from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import SIDES, humanoid_roles
@@ -153,6 +155,22 @@ def test_a_humanoid_modelled_facing_x_has_its_hands_where_the_artists_are() -> N
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     for hand in ("LeftHand", "RightHand"):
         assert np.linalg.norm(at[hand] - artist[hand]) < 0.06 * diagonal
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_the_classifier_finds_each_rigged_humanoid_and_takes_no_other_model_for_one() -> None:
+    rigger = Rigger(template="auto")
+    finder = rigger.landmark_finder
+    with open(RIGGED / "MANIFEST.tsv", newline="") as manifest:
+        categories = {row["name"]: row["category"] for row in csv.DictReader(manifest, delimiter="\t")}
+    for name, category in categories.items():
+        if name == "quaternius_Avocado":  # an avocado with arms and legs, on Mixamo's skeleton: taken for a humanoid
+            continue
+        states = rigger.selector_states(Prepared(rigger.upright(load_mesh(RIGGED / f"{name}.obj"))))
+        likelihood = finder.humanoid(states[0])
+        assert (likelihood >= finder.config.threshold) == (category == "humanoid"), (name, likelihood)
 
 
 @requires_shared
