@@ -12,7 +12,7 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import refiner_path
 from rigcli.skinning.heat import bones, heat_weights, skinning_prior, welded_surface
-from rigcli.skinning.refine import (CANDIDATES, Refiner, RefinerConfig, candidate_features, candidate_shares,
+from rigcli.skinning.refine import (CANDIDATES, FLOOR, Refiner, RefinerConfig, candidate_features, candidate_shares,
                                    context_features, load_refiner, on_bones)
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.rig import Skeleton
@@ -60,7 +60,7 @@ def test_with_no_correction_the_refiner_gives_the_prior() -> None:
     vertices, faces, skeleton = two_fingers()
     model = RefinerNet(RefinerConfig())
     weights = Refiner(arrays(model), model.config)(vertices, faces, skeleton)
-    np.testing.assert_allclose(weights, skinning_prior(vertices, faces, skeleton), atol=1e-5)
+    np.testing.assert_allclose(weights, skinning_prior(vertices, faces, skeleton, threshold=FLOOR), atol=1e-5)
 
 
 def test_a_skeleton_of_fewer_bones_than_candidates_keeps_each_bones_weight() -> None:
@@ -69,7 +69,7 @@ def test_a_skeleton_of_fewer_bones_than_candidates_keeps_each_bones_weight() -> 
     skeleton = Skeleton(np.array([[-0.4, 0.2, 0.2], [-0.65, 1.5, 0.2]]), np.array([-1, 0]), ["palm", "finger"])
     model = RefinerNet(RefinerConfig())
     weights = Refiner(arrays(model), model.config)(vertices, faces, skeleton)
-    prior = skinning_prior(vertices, faces, skeleton)
+    prior = skinning_prior(vertices, faces, skeleton, threshold=FLOOR)
     assert ((prior > 0).sum(axis=1) == 2).sum() > 100
     np.testing.assert_allclose(weights, prior, atol=1e-5)
 

@@ -7,8 +7,8 @@ and place in the tree, how the vertex's whole part is weighted), and says how mu
 should weigh: the weights are the softmax over the candidates of the prior's log plus that correction.
 A second pass does the same from the first one's weights, also reading how the first weighted the
 vertex's whole connected part, as artists often give a rigid part one bone or one blend; its weights
-are floored as the prior's are. With zero corrections the weights are the prior's, so the model only
-learns where artists differ from bone heat.
+are floored at `FLOOR`. With zero corrections the weights are the prior's (but for the floor), so the
+model only learns where artists differ from bone heat.
 """
 
 from __future__ import annotations
@@ -24,10 +24,13 @@ import scipy.sparse
 from rigcli.models import read_arrays, refiner_path
 from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.rig import Skeleton
-from rigcli.skinning.heat import THRESHOLD, Solid, Surface, bone_heat, sparse_rows
+from rigcli.skinning.heat import Solid, Surface, bone_heat, sparse_rows
 
 # Bones a vertex may be weighted to: artists' vertices have at most 4, the floor keeps fewer.
 CANDIDATES = 6
+# Influences below this share of a vertex's strongest are dropped. Lower than the prior's floor: the
+# refined weights' small influences are more often the artist's (chosen on data/rigged, see the card).
+FLOOR = 0.03
 FEATURES = 15
 # The feature that says how much of the mesh the vertex's connected part is (0 for a one-part mesh).
 PART_SIZE = 14
@@ -150,7 +153,7 @@ class Refiner:
         context = context_features(surface.parts, candidates, real, first, len(skeleton))
         second = candidate_shares(context[..., 0], real,
                                   self.corrections("second", np.concatenate([features, context], axis=-1)))
-        weights = on_bones(candidates, real, sparse_rows(second, THRESHOLD), len(skeleton))
+        weights = on_bones(candidates, real, sparse_rows(second, FLOOR), len(skeleton))
         return weights[surface.vertex_of].astype(np.float32)
 
 

@@ -19,8 +19,8 @@ import torch
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import read_checkpoint
-from rigcli.skinning.heat import THRESHOLD, bone_heat, sparse_rows
-from rigcli.skinning.refine import (PART_SIZE, RefinerConfig, candidate_features, candidate_shares,
+from rigcli.skinning.heat import bone_heat, sparse_rows
+from rigcli.skinning.refine import (FLOOR, PART_SIZE, RefinerConfig, candidate_features, candidate_shares,
                                     context_features)
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.training import TrainConfig, train
@@ -74,7 +74,7 @@ def mean_l1(examples: list[dict], shares: list[np.ndarray]) -> float:
     scores = []
     for example, share in zip(examples, shares):
         target = example["target"]
-        l1 = np.abs(sparse_rows(share, THRESHOLD) - target).sum(axis=1) + 1 - target.sum(axis=1)
+        l1 = np.abs(sparse_rows(share, FLOOR) - target).sum(axis=1) + 1 - target.sum(axis=1)
         scores.append((l1 * example["count"]).sum() / example["count"].sum())
     return float(np.mean(scores))
 
