@@ -205,6 +205,19 @@ def test_rig_eval_without_a_mesh_warns_and_scores_the_skeleton_only(tmp_path: Pa
 
 
 @requires_shared
+def test_under_a_weightless_ground_control_the_root_an_animator_moves_is_the_artists_hips() -> None:
+    # Quaternius' frog hangs a weightless "Body" control above its back from the ground "root";
+    # the hips are one of its children, beside the legs and the shoulders.
+    vertices = trimesh.load(RIGGED / "quaternius_Frog.obj", process=False).vertices
+    truth, weights = read_rignet(RIGGED / "quaternius_Frog_rig.txt", len(vertices))
+    assert truth.names[truth.root] == "root"
+    hips = animator_root(truth, weights, vertices)
+    assert truth.names[hips] == "Hips"
+    low, high = vertices[:, 1].min(), vertices[:, 1].max()
+    assert low < truth.joints[hips, 1] < high  # in the body, not above it
+
+
+@requires_shared
 def test_the_root_an_animator_moves_is_the_body_under_a_weightless_ground_control() -> None:
     # Quaternius' spider hangs its body and legs from a weightless "Root" on the ground.
     vertices = trimesh.load(RIGGED / "quaternius_Spider.obj", process=False).vertices

@@ -6,6 +6,8 @@ Each distance is the mean of the two directions' mean nearest distances, in the 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from rigcli.geometry import bone_segments, chamfer, point_segment_distances, points_along
@@ -14,6 +16,10 @@ from rigcli.rig import Skeleton
 
 # RigNet samples bones every 0.005 of the unit cube for the bone-to-bone distance.
 BONE_SAMPLE_SPACING = 0.005
+
+PELVIS = re.compile("pelvis|hip", re.IGNORECASE)
+# A side in a joint's name: "left", "right", or a lone L or R ("Hip.L", "r_hip", "LHip" is not caught).
+SIDED = re.compile("left|right|(^|[^a-z])[lr]([^a-z]|$)", re.IGNORECASE)
 
 
 def cd_j2j(pred: Skeleton, gt: Skeleton) -> float:
@@ -50,19 +56,32 @@ def sample_bones(skeleton: Skeleton, spacing: float) -> np.ndarray:
 
 def animator_root(skeleton: Skeleton, weights: np.ndarray | None, vertices: np.ndarray) -> int:
     """The joint an animator moves the body by: the artist's root, unless it is a weightless control
-    at ground level (below the lowest tenth of the mesh), and then its child that carries the most
-    joints (the body, pelvis or hips, not a leg or a tail beside them)."""
+    at ground level (below the lowest tenth of the mesh), and then the artist's pelvis or hips (the
+    first joint so named, of no side), or where none is named, the root's child that carries the
+    most joints (the body, not a leg or a tail beside it)."""
     root = skeleton.root
     low, high = vertices[:, 1].min(), vertices[:, 1].max()
     if weights is None or len(skeleton) < 2 or skeleton.joints[root, 1] > low + 0.1 * (high - low):
         return root
     if np.asarray(weights[:, root].sum()) > 0:
         return root
+    named = pelvis(skeleton)
+    if named is not None:
+        return named
     carried = np.ones(len(skeleton), np.int64)
     for joint in skeleton.topological_order()[::-1][:-1]:  # leaves first, the root last (left out)
         carried[skeleton.parents[joint]] += carried[joint]
     children = skeleton.children(root)
     return int(children[carried[children].argmax()])
+
+
+def pelvis(skeleton: Skeleton) -> int | None:
+    """The first joint, root first, whose name says pelvis or hips and no side ("Hips", not "BackHip.L"); else None."""
+    for joint in skeleton.topological_order():
+        name = skeleton.names[joint]
+        if PELVIS.search(name) and not SIDED.search(name):
+            return int(joint)
+    return None
 
 
 def root_distance(pred: Skeleton, gt: Skeleton, gt_root: int, vertices: np.ndarray) -> float:
