@@ -2,7 +2,8 @@
 
 Each rig is a `RigExample` (examples.py), cached in the run folder; its target is the artist's joint
 an animator moves the body by (`animator_root`). The loss is the distance from the predicted root to
-that joint as a share of the mesh's bounding-box diagonal, the measure the root is scored by.
+that joint as a share of the mesh's bounding-box diagonal, plus a soft count of the roots beyond
+5% of it, the measure the root is scored by.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ log = logging.getLogger("rigcli")
 
 # A root within this share of the diagonal of the animator's counts as right (benchmarks/skeleton.py).
 NEAR = 0.05
+# How soft the count of roots beyond NEAR is, and how much it weighs beside the mean distance.
+SOFTNESS, MISSES = 0.01, 0.5
 
 
 class RootHead(nn.Module):
@@ -61,9 +64,12 @@ def make_batch(examples: list[RigExample]):
 
 
 def root_loss(model: RootHead, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
-    """The mean distance from each predicted root to the animator's, as a share of the diagonal."""
+    """The mean distance from each predicted root to the animator's, as a share of the diagonal, plus
+    the share of roots farther than `NEAR`, softened over `SOFTNESS`: the score itself, which the
+    distance alone trades for a root between two likely places."""
     hidden, joints, target, per_diagonal, mask = inputs
-    return ((model(hidden, joints, mask) - target).norm(dim=-1) * per_diagonal).mean()
+    distances = (model(hidden, joints, mask) - target).norm(dim=-1) * per_diagonal
+    return distances.mean() + MISSES * torch.sigmoid((distances - NEAR) / SOFTNESS).mean()
 
 
 def root_distances(model: RootHead, examples: list[RigExample]) -> np.ndarray:
