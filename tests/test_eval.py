@@ -16,7 +16,7 @@ from conftest import RIGGED, requires_shared, rigged_models
 from rigcli.cli.common import run
 from rigcli.cli.eval import command
 from rigcli.errors import InputError
-from rigcli.eval.skeleton import animator_root, cd_b2b, cd_j2b, cd_j2j, root_distance, skeleton_metrics
+from rigcli.eval.skeleton import animator_root, cd_b2b, cd_j2b, cd_j2j, pelvis, root_distance, skeleton_metrics
 from rigcli.eval.skinning import average_l1, deformation_error, influence_precision_recall, skinning_metrics
 from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.preprocess.normalize import UnitCube
@@ -204,31 +204,34 @@ def test_rig_eval_without_a_mesh_warns_and_scores_the_skeleton_only(tmp_path: Pa
     assert json.loads((tmp_path / "mesh.json").read_text())["mean"]["recall"] == 100
 
 
-@requires_shared
-def test_under_a_weightless_ground_control_the_root_an_animator_moves_is_the_artists_hips() -> None:
-    # Quaternius' frog hangs a weightless "Body" control above its back from the ground "root";
-    # the hips are one of its children, beside the legs and the shoulders.
-    vertices = trimesh.load(RIGGED / "quaternius_Frog.obj", process=False).vertices
-    truth, weights = read_rignet(RIGGED / "quaternius_Frog_rig.txt", len(vertices))
-    assert truth.names[truth.root] == "root"
-    hips = animator_root(truth, weights, vertices)
-    assert truth.names[hips] == "Hips"
-    low, high = vertices[:, 1].min(), vertices[:, 1].max()
-    assert low < truth.joints[hips, 1] < high  # in the body, not above it
+def test_the_pelvis_is_the_first_joint_named_hips_or_pelvis_of_no_side() -> None:
+    def named(*names: str) -> Skeleton:
+        return Skeleton(np.zeros((len(names), 3)), np.array([-1] + [0] * (len(names) - 1)), names)
+
+    assert pelvis(named("root", "BackHip.L", "l_hip", "RightHip", "Hips", "pelvis")) == 4
+    assert pelvis(named("MASTER", "hip.R", "LeftHip", "chest")) is None
+
+
+def rig_of(name: str) -> tuple:
+    """`(skeleton, weights, vertices)` of a `data/rigged` model."""
+    vertices = trimesh.load(RIGGED / f"{name}.obj", process=False).vertices
+    return *read_rignet(RIGGED / f"{name}_rig.txt", len(vertices)), vertices
 
 
 @requires_shared
 def test_the_root_an_animator_moves_is_the_body_under_a_weightless_ground_control() -> None:
     # Quaternius' spider hangs its body and legs from a weightless "Root" on the ground.
-    vertices = trimesh.load(RIGGED / "quaternius_Spider.obj", process=False).vertices
-    truth, weights = read_rignet(RIGGED / "quaternius_Spider_rig.txt", len(vertices))
+    truth, weights, vertices = rig_of("quaternius_Spider")
     assert truth.names[truth.root] == "Root"
     body = animator_root(truth, weights, vertices)
     assert truth.names[body] == "Body"
     assert root_distance(truth, truth, body, vertices) > 0  # the control is away from the body
+    # Its frog hangs a weightless "Body" above its back from the ground "root", and the hips from that.
+    frog, weights, vertices = rig_of("quaternius_Frog")
+    hips = animator_root(frog, weights, vertices)
+    assert frog.names[hips] == "Hips" and vertices[:, 1].min() < frog.joints[hips, 1] < vertices[:, 1].max()
     # A weighted root is the root, wherever it is.
-    figure = read_rignet(RIGGED / "khronos_RiggedFigure_rig.txt", len(vertices := trimesh.load(
-        RIGGED / "khronos_RiggedFigure.obj", process=False).vertices))
-    assert animator_root(figure[0], figure[1], vertices) == figure[0].root
-    assert root_distance(figure[0], figure[0], figure[0].root, vertices) == 0
+    figure = rig_of("khronos_RiggedFigure")
+    assert animator_root(*figure) == figure[0].root
+    assert root_distance(figure[0], figure[0], figure[0].root, figure[2]) == 0
 
