@@ -98,7 +98,7 @@ def test_fine_tuning_may_add_parameters_but_must_fit_every_one_it_loads(tmp_path
     # The other way round the checkpoint has a layer the model lacks: refused, not silently dropped.
     train(WiderRegression(), {"kind": "test"}, batch, lambda m: {}, dataclasses.replace(CONFIG, steps=1),
           tmp_path / "second")
-    with pytest.raises(ValueError, match="extra.weight"):
+    with pytest.raises(RigcliError, match="extra.weight"):
         train(Regression(), {"kind": "test"}, batch, lambda m: {}, zero_steps, tmp_path / "narrow",
               init=tmp_path / "second" / "last.pt")
 
