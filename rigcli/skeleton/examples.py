@@ -27,6 +27,9 @@ from rigcli.skeleton.select import Selector, joint_inputs
 log = logging.getLogger("rigcli")
 
 TURNS = 8
+# What a cached example holds and how: bump it when that changes (as `animator_root`'s rule did),
+# so that caches made before are made again rather than trained on.
+FORMAT = 2
 
 
 @dataclass(frozen=True)
@@ -76,8 +79,13 @@ def example_of(selector: Selector, mesh: Mesh, truth: Skeleton, weights: np.ndar
 
 def load_rig_examples(selector: Selector, folder: Path, exclude: tuple[str, ...], cache: Path) -> list[RigExample]:
     """Every rig of `folder` but those whose name starts with an `exclude` prefix, read from `cache`
-    or made and added there; a rig that cannot be read is left out with a warning."""
-    examples = torch.load(cache, weights_only=False) if cache.exists() else {}
+    or made and added there; a rig that cannot be read is left out with a warning. A cache made by
+    another selector trunk or `FORMAT` is made again."""
+    key = {"format": FORMAT, "selector": selector.digest()}
+    saved = torch.load(cache, weights_only=False) if cache.exists() else {}
+    examples = saved["examples"] if saved.get("key") == key else {}
+    if saved and not examples:
+        log.warning("%s was made by another selector or rigcli: making its examples again", cache)
     names = [path.name[: -len("_rig.txt")] for path in sorted(folder.glob("*_rig.txt"))]
     missing = [name for name in names if name not in examples and not name.startswith(exclude)]
     for count, name in enumerate(missing):
@@ -87,7 +95,7 @@ def load_rig_examples(selector: Selector, folder: Path, exclude: tuple[str, ...]
             log.warning("left out %s: %s", name, error)
         if count % 50 == 49:
             log.info("made %d of %d examples", count + 1, len(missing))
-            torch.save(examples, cache)  # a long build resumes where it stopped
+            torch.save({"key": key, "examples": examples}, cache)  # a long build resumes where it stopped
     if missing:
-        torch.save(examples, cache)
+        torch.save({"key": key, "examples": examples}, cache)
     return [examples[name] for name in names if name in examples and not name.startswith(exclude)]
