@@ -10,6 +10,8 @@ and the time is the whole run as a user waits for it: worker start, model loadin
 weighs on each alike, and each row shows its median run. `--skeletons` skins to the models' own
 `_rig.txt` skeletons instead of generating them. Peak memory is the largest resident set among the
 batch's processes, read while they run: a worker, since the batch process itself loads no model.
+"files allow" is the ratio to the first row that the files' own times give with no start-up: the
+workers' count times how much slower a file is when they share the machine.
 """
 
 from __future__ import annotations
@@ -58,13 +60,18 @@ def main() -> None:
 
     table = Table(title=f"rig-batch on {len(models)} models ({'given' if args.skeletons else 'generated'} skeletons), "
                         f"{os.cpu_count()} cores")
-    for column in ("workers", "rigged", "wall s", "models/min", "vs first row", "mean s/model", "peak MB/worker"):
+    for column in ("workers", "rigged", "wall s", "models/min", "vs first row", "files allow", "mean s/model",
+                   "peak MB/worker"):
         table.add_column(column, justify="right")
     for n, (rigged, seconds, per_model, peak_mb) in zip(args.workers, runs):
         rate = rigged / seconds * 60
         ratio = rate / (runs[0][0] / runs[0][1] * 60) if runs[0][0] else float("nan")
-        table.add_row(n, f"{rigged}/{len(models)}", f"{seconds:.1f}", f"{rate:.2f}", f"{ratio:.2f}x",
-                      f"{per_model:.1f}", f"{peak_mb:.0f}")
+        # The ratio the files' own times would give with start-up free: n files at a time, each slower
+        # when the workers share the machine's memory and caches.
+        counted = n.isdigit() and args.workers[0].isdigit()
+        allow = f"{int(n) / int(args.workers[0]) * runs[0][2] / per_model:.2f}x" if counted else "-"
+        table.add_row(n, f"{rigged}/{len(models)}", f"{seconds:.1f}", f"{rate:.2f}", f"{ratio:.2f}x", allow,
+                      f"{per_model:.2f}", f"{peak_mb:.0f}")
     Console().print(table)
 
 
