@@ -2,7 +2,7 @@
 put a humanoid's 15 main joints to the artist's.
 
     python benchmarks/landmarks.py [--data ../shared/data/rigged] [--held-out 20 --exclude-prefix mt_]
-                                   [--landmarks weights/landmarks.pt] [--json out.json]
+                                   [--landmarks weights/landmarks.pt] [--turns 8] [--json out.json]
 
 On every humanoid of the folder (MANIFEST.tsv's category): per method, the mean and the worst
 distance, as a share of the mesh's bounding-box diagonal, of the hips, the chest's top, neck, head,
@@ -81,10 +81,12 @@ def main() -> None:
     parser.add_argument("--landmarks", type=Path, default=landmarks_path(), help="the landmark finder's checkpoint")
     parser.add_argument("--held-out", type=int, metavar="PERCENT", help="only the rigs training holds out at this percent")
     parser.add_argument("--exclude-prefix", nargs="+", default=[], help="leave out the models whose name starts so")
+    parser.add_argument("--turns", type=int, default=Rigger.template_turns, help="turns of the body the landmarks average over")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
 
-    riggers = {method: Rigger(landmarks_checkpoint=args.landmarks, **settings) for method, settings in METHODS.items()}
+    riggers = {method: Rigger(landmarks_checkpoint=args.landmarks, template_turns=args.turns, **settings)
+               for method, settings in METHODS.items()}
     table = Table(title=f"humanoid landmarks on {args.data} (distance / bounding-box diagonal)")
     for column in ("model", "artist", *(f"{m.split()[0]} {k}" for m in METHODS for k in ("mean", "worst", "missing")), "s"):
         table.add_column(column, justify="left" if column in ("model", "artist") else "right")

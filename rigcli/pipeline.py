@@ -51,6 +51,7 @@ class Rigger:
     template: str = "none"  # "mixamo": Mixamo's skeleton placed by the landmark finder; "auto": on humanoids
     selector_checkpoint: Path | None = None
     landmarks_checkpoint: Path | None = None
+    template_turns: int = 8  # the landmark finder reads the body at this many turns about the vertical, averaged
 
     def rig_file(
         self, source: Path, outputs: Sequence[Path] = (), skeleton: Path | None = None, motion: Motion | None = None,
@@ -118,9 +119,12 @@ class Rigger:
             return name_joints(given, self.naming)
         prepared = prepared or Prepared(mesh)
         with stage("skeleton"):
-            states = self.selector_states(prepared) if self.template != "none" else None
-            template = self.template_skeleton(prepared.mesh, states) if states is not None else None
-            return template if template is not None else name_joints(self.generated_skeleton(prepared, states), self.naming)
+            turned = self.turned_states(prepared, self.template_turns) if self.template != "none" else None
+            template = self.template_skeleton(prepared.mesh, turned) if turned is not None else None
+            if template is not None:
+                return template
+            states = (turned[0][0], *turned[1:]) if turned is not None else None  # at the mesh's own turn
+            return name_joints(self.generated_skeleton(prepared, states), self.naming)
 
     def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
         """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where the
@@ -158,23 +162,29 @@ class Rigger:
 
     def selector_states(self, prepared: Prepared) -> tuple:
         """The prepared mesh's `selector_states` (rigcli.skeleton.generate), which the learned
-        skeleton and the template are both made from."""
-        from rigcli.skeleton.generate import selector_states
+        skeleton is made from."""
+        hidden, curve, cube = self.turned_states(prepared, 1)
+        return hidden[0], curve, cube
+
+    def turned_states(self, prepared: Prepared, turns: int) -> tuple:
+        """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),
+        which the template is made from; the first turn's are its `selector_states`."""
+        from rigcli.skeleton.generate import turned_selector_states
         from rigcli.skeleton.geometric import RESOLUTION
 
         selector = self.joint_selector
         points = prepared.points(selector.config.points, self.seed)
-        return selector_states(prepared.mesh, selector, self.seed, points, prepared.solid(RESOLUTION))
+        return turned_selector_states(prepared.mesh, selector, turns, self.seed, points, prepared.solid(RESOLUTION))
 
     def template_skeleton(self, mesh: Mesh, states: tuple) -> Skeleton | None:
         """Mixamo's skeleton of the prepared `mesh`, placed by the landmark finder from its
-        `selector_states`; with `template` "auto" only where the finder takes the mesh for a
+        `turned_states`; with `template` "auto" only where the finder takes the mesh for a
         humanoid (else None)."""
         from rigcli.skeleton.template import placed_template
 
         finder = self.landmark_finder
         if self.template == "auto":
-            likelihood = finder.humanoid(states[0])
+            likelihood = finder.humanoid_over_turns(states[0])
             if likelihood < finder.config.threshold:
                 log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
                 return None

@@ -25,7 +25,9 @@ from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, mirrored_pairs, sided
+from rigcli.skeleton.frames import vertical_turns
+from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, matched_pairs, mirrored_pairs,
+                                      sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints, shape_landmark_joints
@@ -51,6 +53,20 @@ def test_rig_runs_the_landmark_head_in_numpy_as_torch_runs_it() -> None:
     finder = LandmarkFinder(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})
     np.testing.assert_allclose(finder.positions(hidden, joints), positions[0].numpy(), atol=1e-5)
     assert abs(finder.humanoid(hidden) - torch.sigmoid(logit[0]).item()) < 1e-5
+
+
+@requires_shared
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_a_humanoids_landmarks_turn_with_it_through_the_turns_the_selector_reads_it_at() -> None:
+    rigger = Rigger(template="mixamo")
+    hidden, curve, _ = rigger.turned_states(Prepared(load_mesh(RIGGED / "quaternius_Male_Casual.obj")), rigger.template_turns)
+    finder = rigger.landmark_finder
+    turn = vertical_turns(len(hidden))[1]
+    turned = np.roll(hidden, -1, axis=0)  # the body read from its next turn on: turned by `turn`
+    found = finder.positions_over_turns(hidden, curve.joints)
+    found_turned = finder.positions_over_turns(turned, curve.joints @ turn.T) @ turn
+    np.testing.assert_allclose(matched_pairs(found_turned, found), found, atol=1e-5)
+    assert finder.humanoid_over_turns(turned) == pytest.approx(finder.humanoid_over_turns(hidden))
 
 
 def test_a_pair_counts_in_its_nearer_order_and_gets_its_sides_from_x() -> None:
@@ -168,8 +184,8 @@ def test_the_classifier_finds_each_rigged_humanoid_and_takes_no_other_model_for_
     for name, category in categories.items():
         if name == "quaternius_Avocado":  # an avocado with arms and legs, on Mixamo's skeleton: taken for a humanoid
             continue
-        states = rigger.selector_states(Prepared(rigger.upright(load_mesh(RIGGED / f"{name}.obj"))))
-        likelihood = finder.humanoid(states[0])
+        states = rigger.turned_states(Prepared(rigger.upright(load_mesh(RIGGED / f"{name}.obj"))), rigger.template_turns)
+        likelihood = finder.humanoid_over_turns(states[0])
         assert (likelihood >= finder.config.threshold) == (category == "humanoid"), (name, likelihood)
 
 

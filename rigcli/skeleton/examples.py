@@ -19,10 +19,10 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skeleton.frames import to_paper_frame, turn_about_vertical
+from rigcli.skeleton.frames import to_paper_frame, vertical_turns
 from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.geometric import RESOLUTION
-from rigcli.skeleton.select import Selector, joint_inputs
+from rigcli.skeleton.select import Selector, joint_inputs, turned_inputs
 
 log = logging.getLogger("rigcli")
 
@@ -63,9 +63,8 @@ def example_of(selector: Selector, mesh: Mesh, truth: Skeleton, weights: np.ndar
     centroid = curve.joints[0] - positions[0]  # of the cloud the selector read
     artist = to_paper_frame(cube.apply(truth.joints)) - centroid
     hidden, joints, artists = [], [], []
-    for turn in (turn_about_vertical(360 * k / TURNS) for k in range(TURNS)):
-        turned = (patches.reshape(len(patches), -1, 3) @ turn.T).reshape(patches.shape)
-        hidden.append(selector.hidden(positions @ turn.T, turned, features))
+    for turn in vertical_turns(TURNS):
+        hidden.append(selector.hidden(*turned_inputs(positions, patches, features, turn)))
         joints.append(positions @ turn.T)
         artists.append(artist @ turn.T)
     diagonal = np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0))

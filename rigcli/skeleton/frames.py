@@ -26,3 +26,8 @@ def from_paper_frame(points: np.ndarray) -> np.ndarray:
 def turn_about_vertical(degrees: float) -> np.ndarray:
     """The `(3,3)` rotation by `degrees` about the paper frame's vertical (z)."""
     return Rotation.from_euler("z", degrees, degrees=True).as_matrix()
+
+
+def vertical_turns(count: int) -> list[np.ndarray]:
+    """`count` turns about the vertical, evenly spaced from none (for 8, those the selector was trained at)."""
+    return [turn_about_vertical(360 * k / count) for k in range(count)]

@@ -8,10 +8,10 @@ import numpy as np
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import prepare_points
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
+from rigcli.skeleton.frames import from_paper_frame, to_paper_frame, vertical_turns
 from rigcli.skeleton.geometric import geometric_skeleton
 from rigcli.skeleton.root import RootFinder, rooted
-from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep
+from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep, turned_inputs
 
 
 def selector_states(
@@ -25,8 +25,23 @@ def selector_states(
     selector's own head, the root finder and the landmark finder read them), the curve skeleton in
     the paper's frame, and the unit cube that maps it back. `points` and `solid` are the mesh's,
     where they are made already (see `selector_inputs`)."""
+    hidden, curve, cube = turned_selector_states(mesh, selector, 1, seed, points, solid)
+    return hidden[0], curve, cube
+
+
+def turned_selector_states(
+    mesh: Mesh,
+    selector: Selector,
+    turns: int,
+    seed: int = 0,
+    points: tuple[np.ndarray, UnitCube] | None = None,
+    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
+) -> tuple[np.ndarray, Skeleton, UnitCube]:
+    """`selector_states` with the selector reading the body at `turns` turns about the vertical
+    (`vertical_turns`, the first none): the states `(turns,J,width)`, the curve skeleton unturned."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
-    return selector.hidden(*joint_inputs(selector, curve, cloud, seed)), curve, cube
+    inputs = joint_inputs(selector, curve, cloud, seed)
+    return np.array([selector.hidden(*turned_inputs(*inputs, turn)) for turn in vertical_turns(turns)]), curve, cube
 
 
 def learned_skeleton(

@@ -19,6 +19,7 @@ import numpy as np
 
 from rigcli.models import ModelConfig, read_arrays
 from rigcli.numpy_layers import Weights, gelu, linear, softmax
+from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.names import SIDES
 
 CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
@@ -62,6 +63,32 @@ class LandmarkFinder:
         """How likely the body whose curve joints' selector states are `hidden` `(J,width)` is a humanoid."""
         logit = linear(self.weights, "kind.2", gelu(linear(self.weights, "kind.0", hidden.mean(axis=0))))[0]
         return float(1 / (1 + np.exp(-float(logit))))
+
+    def positions_over_turns(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """`positions` averaged over the body read at several turns about the vertical: `hidden`
+        `(T,J,width)` its curve joints' states at `vertical_turns(T)` (generate.turned_selector_states),
+        `joints` `(J,3)` unturned. Each turn's landmarks are turned back, and its pairs' slots
+        matched to the first turn's, so that a pair averages side with side."""
+        found = []
+        for states, turn in zip(hidden, vertical_turns(len(hidden))):
+            landmarks = self.positions(states, joints @ turn.T) @ turn
+            if found:
+                landmarks = matched_pairs(landmarks, found[0])
+            found.append(landmarks)
+        return np.mean(found, axis=0)
+
+    def humanoid_over_turns(self, hidden: np.ndarray) -> float:
+        """`humanoid` averaged over the body read at the turns of `hidden` `(T,J,width)`."""
+        return float(np.mean([self.humanoid(states) for states in hidden]))
+
+
+def matched_pairs(landmarks: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """`landmarks` `(L,3)` with each pair's two slots swapped where that puts them nearer `reference`'s."""
+    landmarks = landmarks.copy()
+    kept = np.linalg.norm(landmarks[PAIRS] - reference[PAIRS], axis=2).sum(axis=1)
+    swapped = np.linalg.norm(landmarks[PAIRS[:, ::-1]] - reference[PAIRS], axis=2).sum(axis=1)
+    landmarks[PAIRS[swapped < kept]] = landmarks[PAIRS[swapped < kept][:, ::-1]]
+    return landmarks
 
 
 def left_axis(landmarks: np.ndarray) -> np.ndarray:

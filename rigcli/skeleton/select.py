@@ -117,6 +117,12 @@ def joint_inputs(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int 
     return curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud)
 
 
+def turned_inputs(positions: np.ndarray, patches: np.ndarray, features: np.ndarray, turn: np.ndarray) -> tuple[np.ndarray, ...]:
+    """`joint_inputs` of the body turned by `turn` `(3,3)` about the cloud's centroid (the features do not turn)."""
+    turned = (patches.reshape(len(patches), -1, 3) @ turn.T).reshape(patches.shape)
+    return positions @ turn.T, turned, features
+
+
 def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
     """The curve skeleton as the model keeps and moves it."""
     probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))

@@ -212,11 +212,12 @@ def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.nd
 
 def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
                     states: tuple[np.ndarray, Skeleton, UnitCube]) -> Skeleton:
-    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `selector_states`, with
-    the fingers its hands have apart and the parts of the selector's skeleton it does not reach."""
+    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `turned_selector_states`,
+    with the fingers its hands have apart and the parts of the selector's skeleton (read at the
+    mesh's own turn) it does not reach."""
     hidden, curve, cube = states
-    landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions(hidden, curve.joints)))))
+    landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints)))))
     template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
-    generated = learned_skeleton(selector, states)
+    generated = learned_skeleton(selector, (hidden[0], curve, cube))
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
