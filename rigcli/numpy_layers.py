@@ -33,14 +33,16 @@ def softmax(x: np.ndarray) -> np.ndarray:
     return shares / shares.sum(axis=-1, keepdims=True)
 
 
-def block(weights: Weights, name: str, x: np.ndarray, heads: int) -> np.ndarray:
-    """`rigcli.layers.Block` `name` on one sequence `(L, width)`: self-attention, then the MLP, each
-    a residual after its LayerNorm."""
+def block(weights: Weights, name: str, x: np.ndarray, heads: int, length: int | None = None) -> np.ndarray:
+    """`rigcli.layers.Block` `name` on one sequence `(L, width)`, or on sequences of `length` laid
+    end to end, each attending to itself alone: self-attention, then the MLP, each a residual after
+    its LayerNorm."""
     normed = layer_norm(weights, f"{name}.norm_attention", x)
     query = linear(weights, f"{name}.attention.query", normed)
     key, value = np.split(linear(weights, f"{name}.attention.key_value", normed), 2, axis=-1)
-    query, key, value = (t.reshape(len(x), heads, -1).transpose(1, 0, 2) for t in (query, key, value))
-    scores = query @ key.transpose(0, 2, 1) / np.sqrt(query.shape[-1])
+    query, key, value = (t.reshape(-1, length or len(x), heads, t.shape[-1] // heads).transpose(0, 2, 1, 3)
+                         for t in (query, key, value))
+    scores = query @ key.transpose(0, 1, 3, 2) / np.sqrt(query.shape[-1])
     mixed = softmax(scores) @ value
-    x = x + linear(weights, f"{name}.attention.out", mixed.transpose(1, 0, 2).reshape(len(x), -1))
+    x = x + linear(weights, f"{name}.attention.out", mixed.transpose(0, 2, 1, 3).reshape(len(x), -1))
     return x + linear(weights, f"{name}.mlp.2", gelu(linear(weights, f"{name}.mlp.0", layer_norm(weights, f"{name}.norm_mlp", x))))

@@ -15,11 +15,11 @@ from rigcli.io.rignet import read_rignet
 from rigcli.models import selector_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
-from rigcli.skeleton.frames import from_paper_frame
+from rigcli.skeleton.frames import from_paper_frame, vertical_turns
 from rigcli.skeleton.generate import selector_inputs
 from rigcli.skeleton.postprocess import prune
-from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_patches, keep_mask, load_selector,
-                                   select_joints)
+from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_inputs, joint_patches, keep_mask,
+                                   load_selector, select_joints, turned_inputs)
 from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
@@ -86,6 +86,18 @@ def test_rig_runs_the_shipped_selector_in_numpy_as_torch_runs_it() -> None:
     inputs = (curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud))
     for ours, theirs in zip(numpy_model.predict(*inputs), predict(torch_model, *inputs)):
         np.testing.assert_allclose(ours, theirs, atol=1e-5)
+
+
+def test_several_curves_at_once_get_each_its_own_states() -> None:
+    torch.manual_seed(0)
+    model = Selector(SelectorConfig(width=32, heads=2, layers=2), arrays(JointSelector(SelectorConfig(width=32, heads=2, layers=2))))
+    curve = arm_curve()
+    cloud = np.random.default_rng(0).normal(size=(64, 6)) * 0.2
+    inputs = joint_inputs(model, curve, cloud)
+    turns = [turned_inputs(*inputs, turn) for turn in vertical_turns(3)]
+    together = model.hidden(*(np.stack(parts) for parts in zip(*turns)))
+    np.testing.assert_allclose(together, [model.hidden(*parts) for parts in turns], atol=1e-5)
+    assert not np.allclose(together[0], together[1], atol=1e-3)  # a turn changes the states
 
 
 def test_at_least_the_two_likeliest_joints_are_kept() -> None:

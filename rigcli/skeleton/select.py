@@ -144,7 +144,10 @@ class Selector:
 
     def hidden(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> np.ndarray:
         """`(J,width)` each joint's last hidden state, normed as the head reads it (the root finder
-        reads it too, root.py)."""
+        reads it too, root.py); of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
+        shape = positions.shape[:-1]
+        # The curves' joints end to end: one matrix product per layer for them all.
+        positions, patches, features = (a.reshape(-1, a.shape[-1]) for a in (positions, patches, features))
         weights, reach = self.weights, self.config.reach
         patches = patches.reshape(len(patches), -1, 6).astype(np.float32)
         patches = np.concatenate([patches[..., :3] / reach, patches[..., 3:]], axis=-1)
@@ -152,8 +155,8 @@ class Selector:
         x = linear(weights, "embed", np.concatenate([positions, np.sin(angles), np.cos(angles), features], axis=-1))
         x = x + linear(weights, "patch.2", gelu(linear(weights, "patch.0", patches))).max(axis=1)
         for layer in range(self.config.layers):
-            x = block(weights, f"blocks.{layer}", x, self.config.heads)
-        return layer_norm(self.weights, "head.0", x)
+            x = block(weights, f"blocks.{layer}", x, self.config.heads, shape[-1])
+        return layer_norm(self.weights, "head.0", x).reshape(*shape, -1)
 
     def decide(self, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`predict`'s keep probabilities and moves from the joints' `hidden` states."""
