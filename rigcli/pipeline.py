@@ -168,7 +168,7 @@ class Rigger:
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
         """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),
-        which the template is made from; the first turn's are its `selector_states`."""
+        which the template is made from; the first turn's are its `selector_states` (to float rounding)."""
         from rigcli.skeleton.generate import turned_selector_states
         from rigcli.skeleton.geometric import RESOLUTION
 

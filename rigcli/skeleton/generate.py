@@ -38,15 +38,12 @@ def turned_selector_states(
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> tuple[np.ndarray, Skeleton, UnitCube]:
     """`selector_states` with the selector reading the body at `turns` turns about the vertical
-    (`vertical_turns`, the first none): the states `(turns,J,width)`, the first exactly
-    `selector_states`', and the curve skeleton unturned."""
+    (`vertical_turns`, the first none), all in one pass: the states `(turns,J,width)`, and the
+    curve skeleton unturned."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
     inputs = joint_inputs(selector, curve, cloud, seed)
-    own = selector.hidden(*inputs)[None]
-    if turns == 1:
-        return own, curve, cube
-    turned = [turned_inputs(*inputs, turn) for turn in vertical_turns(turns)[1:]]
-    return np.concatenate([own, selector.hidden(*(np.stack(parts) for parts in zip(*turned)))]), curve, cube
+    turned = [turned_inputs(*inputs, turn) for turn in vertical_turns(turns)]
+    return selector.hidden(*(np.stack(parts) for parts in zip(*turned))), curve, cube
 
 
 def learned_skeleton(
