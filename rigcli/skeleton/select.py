@@ -117,6 +117,12 @@ def joint_inputs(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int 
     return curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud)
 
 
+def turned_inputs(positions: np.ndarray, patches: np.ndarray, features: np.ndarray, turn: np.ndarray) -> tuple[np.ndarray, ...]:
+    """`joint_inputs` of the body turned by `turn` `(3,3)` about the cloud's centroid (the features do not turn)."""
+    turned = (patches.reshape(len(patches), -1, 3) @ turn.T).reshape(patches.shape)
+    return positions @ turn.T, turned, features
+
+
 def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
     """The curve skeleton as the model keeps and moves it."""
     probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))
@@ -138,7 +144,10 @@ class Selector:
 
     def hidden(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> np.ndarray:
         """`(J,width)` each joint's last hidden state, normed as the head reads it (the root finder
-        reads it too, root.py)."""
+        reads it too, root.py); of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
+        shape = positions.shape[:-1]
+        # The curves' joints end to end: one matrix product per layer for them all.
+        positions, patches, features = (a.reshape(-1, a.shape[-1]) for a in (positions, patches, features))
         weights, reach = self.weights, self.config.reach
         patches = patches.reshape(len(patches), -1, 6).astype(np.float32)
         patches = np.concatenate([patches[..., :3] / reach, patches[..., 3:]], axis=-1)
@@ -146,8 +155,8 @@ class Selector:
         x = linear(weights, "embed", np.concatenate([positions, np.sin(angles), np.cos(angles), features], axis=-1))
         x = x + linear(weights, "patch.2", gelu(linear(weights, "patch.0", patches))).max(axis=1)
         for layer in range(self.config.layers):
-            x = block(weights, f"blocks.{layer}", x, self.config.heads)
-        return layer_norm(self.weights, "head.0", x)
+            x = block(weights, f"blocks.{layer}", x, self.config.heads, shape[-1])
+        return layer_norm(self.weights, "head.0", x).reshape(*shape, -1)
 
     def decide(self, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`predict`'s keep probabilities and moves from the joints' `hidden` states."""
