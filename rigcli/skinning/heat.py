@@ -1,8 +1,8 @@
 """The skinning prior: bone heat (Baran and Popovic 2007), as Blender's Automatic Weights does it.
 
 Each vertex is bound to its nearest bone, if it can see that bone: the straight segment from the
-vertex to the bone stays inside the solid, so a leg is not bound to the other leg's bone however close
-they stand. The bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a
+vertex to the bone stays inside the solid, or, as Blender casts it, never enters the surface through a
+triangle's front, so a leg is not bound to the other leg's bone however close they stand. The bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a
 vertex that sees no bone holds to nothing and takes its neighbours' blend. The Laplacian is
 `robust_laplacian`'s, which stays well behaved on the non-manifold, many-part meshes artists make.
 """
@@ -16,6 +16,7 @@ import robust_laplacian
 import scipy.sparse
 import scipy.sparse.linalg
 
+from rigcli.preprocess import raycasting
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton
@@ -97,8 +98,11 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: 
     nearest = distances <= closest[:, None] * (1 + TIE)
     vertex, bone = np.nonzero(nearest)
     occupancy, origin, pitch = solid_voxels(*surface.mesh, RESOLUTION) if solid is None else solid
-    seen = inside(welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone]),
-                  occupancy, cube.apply(origin), pitch * cube.scale)
+    starts, ends = welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone])
+    # The solid sees past the surface's small folds and inner shells, the rays past the bones that
+    # poke out of it; each finds bones the other misses.
+    seen = inside(starts, ends, occupancy, cube.apply(origin), pitch * cube.scale)
+    seen[~seen] = unentered(starts[~seen], ends[~seen], welded, corners)
     sources = np.zeros_like(nearest)
     sources[vertex[seen], bone[seen]] = True
 
@@ -172,10 +176,37 @@ def inside(starts: np.ndarray, ends: np.ndarray, occupancy: np.ndarray, origin: 
     return clear
 
 
+def unentered(starts: np.ndarray, ends: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """`(P,)` whether each segment from `starts` to `ends` `(P,3)` crosses no triangle of the mesh from
+    its front, as Blender's bone heat tests visibility: leaving the mesh through a back is no obstacle."""
+    scene = raycasting.scene(vertices, faces)
+    corners = vertices[faces]
+    fronts = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    length = np.linalg.norm(ends - starts, axis=1)
+    direction = (ends - starts) / np.maximum(length, 1e-12)[:, None]
+    # Blender's margins: the segment's ends are not its own vertex's triangles nor the bone.
+    origin, left = starts + 1e-5 * (ends - starts), length * (1 - 2e-5)
+    clear = np.ones(len(starts), bool)
+    going = np.flatnonzero(left > 0)
+    while len(going):
+        hits = scene.cast_rays(raycasting.points(np.concatenate([origin[going], direction[going]], axis=1)))
+        t, triangle = hits["t_hit"].numpy(), hits["primitive_ids"].numpy()
+        short = t < left[going]
+        front = short & ((fronts[np.where(short, triangle, 0)] * direction[going]).sum(axis=1) < 0)
+        clear[going[front]] = False
+        # Past a back, the ray goes on from just beyond it.
+        going, step = going[short & ~front], t[short & ~front] + 1e-6
+        origin[going] += step[:, None] * direction[going]
+        left[going] -= step
+    return clear
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """`(V,3)` unit normals, the area-weighted mean of the faces' around each vertex (0 for none)."""
+    """`(V,3)` unit normals, the mean of the unit normals of the faces around each vertex (0 for none),
+    as Blender's bone heat has them: a sliver of a triangle turns a vertex as much as a large one."""
     corners = vertices[faces]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-30)
     summed = np.zeros_like(vertices)
     for corner in range(3):
         np.add.at(summed, faces[:, corner], normals)
