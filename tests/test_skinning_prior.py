@@ -107,3 +107,17 @@ def test_prior_follows_a_coiled_snake() -> None:
     # Measured: 93% bound to the artist's joint, L1 0.74 (the artist blends the coils widely).
     assert (weights.argmax(axis=1) == truth.argmax(axis=1)).mean() > 0.9
     assert np.abs(weights - truth).sum(axis=1).mean() < 0.8
+
+
+@requires_shared
+def test_a_one_part_model_is_bound_as_blenders_bone_heat_binds_it() -> None:
+    # A pineapple, one closed part, where the prior was furthest behind Blender's: its vertex normals
+    # must be Blender's, each face counting alike rather than by its area.
+    mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
+    skeleton, truth = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt", len(mesh.vertices))
+    truth = truth.toarray()
+    weights = skinning_prior(mesh.vertices, mesh.faces, skeleton)
+    # Measured: L1 0.35 and 76% bound to the artist's joint (with area-weighted normals: 0.45 and
+    # 59%; Blender's own bone heat 0.22).
+    assert np.abs(weights - truth).sum(axis=1).mean() < 0.4
+    assert (weights.argmax(axis=1) == truth.argmax(axis=1)).mean() > 0.7
