@@ -121,3 +121,14 @@ def test_a_one_part_model_is_bound_as_blenders_bone_heat_binds_it() -> None:
     # 59%; Blender's own bone heat 0.22).
     assert np.abs(weights - truth).sum(axis=1).mean() < 0.4
     assert (weights.argmax(axis=1) == truth.argmax(axis=1)).mean() > 0.7
+
+
+@requires_shared
+def test_a_thin_wing_sees_its_bone_by_the_rays_where_the_solid_is_too_coarse() -> None:
+    # A bat's wings are thin for the 64³ solid: segments from them to their bones leave the solid,
+    # yet enter the surface through no triangle's front.
+    mesh = load_mesh(RIGGED / "quaternius_Bat.obj")
+    skeleton, truth = read_rignet(RIGGED / "quaternius_Bat_rig.txt", len(mesh.vertices))
+    weights = skinning_prior(mesh.vertices, mesh.faces, skeleton)
+    # Measured: L1 0.318 (by the solid alone 0.348, Blender's bone heat 0.217).
+    assert np.abs(weights - truth.toarray()).sum(axis=1).mean() < 0.335
