@@ -1,10 +1,11 @@
 """The skinning prior: bone heat (Baran and Popovic 2007), as Blender's Automatic Weights does it.
 
 Each vertex is bound to its nearest bone, if it can see that bone: the straight segment from the
-vertex to the bone stays inside the solid, or, as Blender casts it, never enters the surface through a
-triangle's front, so a leg is not bound to the other leg's bone however close they stand. The bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a
-vertex that sees no bone holds to nothing and takes its neighbours' blend. The Laplacian is
-`robust_laplacian`'s, which stays well behaved on the non-manifold, many-part meshes artists make.
+vertex to the bone stays inside the solid or, as Blender casts it, enters the surface through no
+triangle's front, so a leg is not bound to the other leg's bone however close they stand. The
+bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a vertex that sees
+no bone holds to nothing and takes its neighbours' blend. The Laplacian is `robust_laplacian`'s,
+which stays well behaved on the non-manifold, many-part meshes artists make.
 """
 
 from __future__ import annotations
@@ -102,7 +103,8 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: 
     # The solid sees past the surface's small folds and inner shells, the rays past the bones that
     # poke out of it; each finds bones the other misses.
     seen = inside(starts, ends, occupancy, cube.apply(origin), pitch * cube.scale)
-    seen[~seen] = unentered(starts[~seen], ends[~seen], welded, corners)
+    if not seen.all():
+        seen[~seen] = unentered(starts[~seen], ends[~seen], welded, corners)
     sources = np.zeros_like(nearest)
     sources[vertex[seen], bone[seen]] = True
 
@@ -184,7 +186,8 @@ def unentered(starts: np.ndarray, ends: np.ndarray, vertices: np.ndarray, faces:
     fronts = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     length = np.linalg.norm(ends - starts, axis=1)
     direction = (ends - starts) / np.maximum(length, 1e-12)[:, None]
-    # Blender's margins: the segment's ends are not its own vertex's triangles nor the bone.
+    # Blender's margins: the segment's first and last 1e-5 are skipped, so that the vertex's own
+    # triangles and a bone lying on the surface do not hide it.
     origin, left = starts + 1e-5 * (ends - starts), length * (1 - 2e-5)
     clear = np.ones(len(starts), bool)
     going = np.flatnonzero(left > 0)
