@@ -1,4 +1,9 @@
-"""Keeping worker processes to their share of the cores: thread-pool variables set while they start."""
+"""The thread pools of the pipeline's processes: one OpenMP/BLAS thread each, set before numpy loads.
+
+The pipeline's products are small (a few thousand rows at most): a second BLAS thread makes them no
+faster on an idle machine and much slower on a busy one, where the pool's threads wait on each other.
+More cores are used by more processes (`rig-batch`'s workers), not by more threads.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +15,15 @@ from collections.abc import Iterator
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def thread_variables(threads: int) -> dict[str, str]:
-    """The environment that holds a worker's OpenMP, BLAS and torch pools to `threads` threads."""
+def thread_variables(threads: int = 1) -> dict[str, str]:
+    """The environment that holds a process's OpenMP, BLAS and torch pools to `threads` threads."""
     return dict.fromkeys(THREAD_VARIABLES, str(threads))
+
+
+def use_one_thread() -> None:
+    """Hold this process's pools to one thread, unless the user's environment says otherwise; before numpy loads."""
+    for name, value in thread_variables().items():
+        os.environ.setdefault(name, value)
 
 
 def cpu_count() -> int:

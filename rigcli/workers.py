@@ -2,8 +2,8 @@
 
 Both are a `rigcli.batch.Pool` of slots for `supervise`: start a worker in a slot, submit it a task,
 wait for events, stop it whatever it is doing. Each worker is a `Worker` (one `Rigger`, models
-loaded once) with its share of the cores: OpenMP, BLAS and torch threads = cores // workers. Local
-workers are forked from a server that has imported the pipeline once.
+loaded once) with one OpenMP/BLAS thread (rigcli.threads). Local workers are forked from a server
+that has imported the pipeline once.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from multiprocessing.process import BaseProcess
 
 from rigcli.batch import Died, Event, Task, Worker, WorkerSettings
 from rigcli.errors import RigcliError
-from rigcli.threads import cpu_count, environment, thread_variables
+from rigcli.threads import environment, thread_variables
 
 
 # What the fork server imports once for every worker it forks: the pipeline and its libraries, and
@@ -41,7 +41,6 @@ class ProcessPool:
 
     def __init__(self, size: int, settings: WorkerSettings) -> None:
         self.size, self.settings = size, settings
-        self.threads = max(1, cpu_count() // size)
         # Forked from a server that has imported the pipeline once, so a worker (or its replacement)
         # starts at once instead of importing it all again beside the others; the server is a fresh
         # interpreter, which shares no locks or threads with the batch's own process. It starts with
@@ -56,7 +55,7 @@ class ProcessPool:
             target=serve, args=(theirs, self.settings, os.getpid()), name=f"rig-batch worker {slot}", daemon=True
         )
         # The fork server inherits the environment as it starts; BLAS reads it once, when numpy is imported.
-        with environment(thread_variables(self.threads)):
+        with environment(thread_variables()):
             process.start()
         theirs.close()
         self.workers[slot] = (process, ours)
@@ -157,11 +156,10 @@ class RayPool:
         self.ray = ray
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.size = size or cpus
-        self.threads = max(1, cpus // self.size)
         self.settings = settings
-        # Each actor is a worker: a crashed or killed one is replaced by `supervise`, never by Ray.
+        # Each actor is a worker of one thread: a crashed or killed one is replaced by `supervise`, never by Ray.
         self.actor = ray.remote(max_restarts=0, max_task_retries=0)(Worker).options(
-            num_cpus=self.threads, runtime_env={"env_vars": thread_variables(self.threads)}
+            num_cpus=1, runtime_env={"env_vars": thread_variables()}
         )
         self.actors: dict[int, object] = {}
         self.calls: dict[object, int] = {}  # ObjectRef of each call in flight -> its slot

@@ -39,3 +39,18 @@ def test_open3d_is_loaded_without_its_viewers_and_they_still_load_on_request() -
     assert not imported_after(f"import sys\n{code}") & {"dash", "plotly"}
     viewer = "import open3d.visualization\nopen3d.visualization.draw_plotly"
     assert "plotly" in imported_after(f"import sys\n{code}{viewer}")
+
+
+def test_rig_holds_its_thread_pools_to_one_thread_before_numpy_loads_unless_told(monkeypatch) -> None:
+    import os
+
+    import rigcli.cli.rig as rig
+    from rigcli.threads import THREAD_VARIABLES
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the user's own choice stands
+    seen = {}
+    monkeypatch.setattr(rig, "run", lambda command: seen.update({name: os.environ.get(name) for name in THREAD_VARIABLES}))
+    rig.main()
+    assert seen == {"OMP_NUM_THREADS": "3", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}

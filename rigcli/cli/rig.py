@@ -13,6 +13,7 @@ from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
 from rigcli.errors import RigcliError
 from rigcli.io.atomic import check_not_input, check_writable
+from rigcli.threads import use_one_thread
 
 log = logging.getLogger("rigcli")
 
@@ -100,6 +101,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
 
 
 def main() -> None:
+    use_one_thread()
     run(command)
 
 
