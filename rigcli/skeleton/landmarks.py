@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rigcli.models import ModelConfig, read_arrays
-from rigcli.numpy_layers import Weights, gelu, linear, softmax
+from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.names import SIDES
+from rigcli.skeleton.root import pointed
 
 CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
 LIMB = ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase")
@@ -50,14 +51,7 @@ class LandmarkFinder:
     def positions(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`(L,3)` the `LANDMARKS` of one curve skeleton, pairs in either order, from its joints'
         selector states `hidden` `(J,width)` and its joints `(J,3)`, in their frame."""
-        weights = self.weights
-        scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden))).T.astype(np.float64)
-        shares = softmax(scores)  # (L,J): over the joints
-        pooled = (shares @ hidden).astype(np.float32)
-        last = weights["offset.2.weight"].reshape(len(LANDMARKS), 3, -1)  # each landmark's own 3 rows
-        own = np.einsum("lh,lch->lc", gelu(linear(weights, "offset.0", pooled)), last)
-        own = (own + weights["offset.2.bias"].reshape(len(LANDMARKS), 3)).astype(np.float64)
-        return shares @ joints + self.config.offset * np.tanh(own)
+        return pointed(self.weights, hidden, joints, self.config.offset)
 
     def humanoid(self, hidden: np.ndarray) -> float:
         """How likely the body whose curve joints' selector states are `hidden` `(J,width)` is a humanoid."""

@@ -44,11 +44,21 @@ class RootFinder:
     def position(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`(3,)` the root of one curve skeleton, from its joints' selector states `hidden`
         `(J,width)` and its joints `(J,3)`, in their frame."""
-        weights = self.weights
-        scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden)))[:, 0].astype(np.float64)
-        shares = softmax(scores)
-        offset = linear(weights, "offset.2", gelu(linear(weights, "offset.0", (shares @ hidden).astype(np.float32))))
-        return shares @ joints + self.config.offset * np.tanh(offset.astype(np.float64))
+        return pointed(self.weights, hidden, joints, self.config.offset)[0]
+
+
+def pointed(weights: Weights, hidden: np.ndarray, joints: np.ndarray, reach: float) -> np.ndarray:
+    """`(L,3)` the points a head of `weights` places over one curve skeleton (the root finder's one,
+    the landmark finder's `LANDMARKS`): for each, a softmax over the joints `(J,3)` scored from their
+    selector states `hidden` `(J,width)`, whose weighted mean, plus an offset of at most `reach` per
+    axis read from the weighted mean state alone, is the point."""
+    scores = linear(weights, "score.2", gelu(linear(weights, "score.0", hidden))).T.astype(np.float64)
+    shares = softmax(scores)  # (L,J): over the joints
+    pooled = (shares @ hidden).astype(np.float32)
+    last = weights["offset.2.weight"].reshape(len(shares), 3, -1)  # each point's own 3 rows
+    own = np.einsum("lh,lch->lc", gelu(linear(weights, "offset.0", pooled)), last)
+    own = (own + weights["offset.2.bias"].reshape(len(shares), 3)).astype(np.float64)
+    return shares @ joints + reach * np.tanh(own)
 
 
 def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
