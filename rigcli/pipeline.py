@@ -146,7 +146,7 @@ class Rigger:
             return refiner(mesh.vertices, mesh.faces, skeleton, solid=solid)
 
     def generated_skeleton(self, prepared: Prepared, states: tuple | None = None) -> Skeleton:
-        """The learned skeleton of the prepared mesh (from its `selector_states` where they are made
+        """The learned skeleton of the prepared mesh (from its `selector_states`, where they are made
         already), or with `generator` "geometric" its simplified curve skeleton (no model; see
         rigcli.skeleton.geometric), its joints numbered in `ordering`."""
         from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
@@ -161,14 +161,14 @@ class Rigger:
         return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
 
     def selector_states(self, prepared: Prepared) -> tuple:
-        """The prepared mesh's `selector_states` (rigcli.skeleton.generate), which the learned
-        skeleton is made from."""
+        """The prepared mesh's selector states at its own turn (`turned_states`' first), which the
+        learned skeleton is made from."""
         hidden, curve, cube = self.turned_states(prepared, 1)
         return hidden[0], curve, cube
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
         """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),
-        which the template is made from; the first turn's are its `selector_states` (to float rounding)."""
+        which the template is made from."""
         from rigcli.skeleton.generate import turned_selector_states
         from rigcli.skeleton.geometric import RESOLUTION
 

@@ -14,21 +14,6 @@ from rigcli.skeleton.root import RootFinder, rooted
 from rigcli.skeleton.select import Selector, joint_inputs, move_and_keep, turned_inputs
 
 
-def selector_states(
-    mesh: Mesh,
-    selector: Selector,
-    seed: int = 0,
-    points: tuple[np.ndarray, UnitCube] | None = None,
-    solid: tuple[np.ndarray, np.ndarray, float] | None = None,
-) -> tuple[np.ndarray, Skeleton, UnitCube]:
-    """What the learned heads read of `mesh`: its curve joints' selector states `(J,width)` (the
-    selector's own head, the root finder and the landmark finder read them), the curve skeleton in
-    the paper's frame, and the unit cube that maps it back. `points` and `solid` are the mesh's,
-    where they are made already (see `selector_inputs`)."""
-    hidden, curve, cube = turned_selector_states(mesh, selector, 1, seed, points, solid)
-    return hidden[0], curve, cube
-
-
 def turned_selector_states(
     mesh: Mesh,
     selector: Selector,
@@ -37,9 +22,11 @@ def turned_selector_states(
     points: tuple[np.ndarray, UnitCube] | None = None,
     solid: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> tuple[np.ndarray, Skeleton, UnitCube]:
-    """`selector_states` with the selector reading the body at `turns` turns about the vertical
-    (`vertical_turns`, the first none), all in one pass: the states `(turns,J,width)`, and the
-    curve skeleton unturned."""
+    """What the learned heads read of `mesh`, the selector reading it at `turns` turns about the
+    vertical (`vertical_turns`, the first none) in one pass: its curve joints' selector states
+    `(turns,J,width)` (the selector's own head, the root finder and the landmark finder read them),
+    the curve skeleton unturned in the paper's frame, and the unit cube that maps it back. `points`
+    and `solid` are the mesh's, where they are made already (see `selector_inputs`)."""
     cloud, curve, cube = selector_inputs(mesh, selector.config.points, seed, points, solid)
     inputs = joint_inputs(selector, curve, cloud, seed)
     turned = [turned_inputs(*inputs, turn) for turn in vertical_turns(turns)]
@@ -49,9 +36,9 @@ def turned_selector_states(
 def learned_skeleton(
     selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None
 ) -> Skeleton:
-    """The curve skeleton of a mesh's `selector_states` kept to the joints the selector says an
-    artist would place, each moved where it says, and rooted where `root_finder` says (else at the
-    curve skeleton's root), in the mesh's frame."""
+    """The curve skeleton of a mesh's selector states at its own turn (`turned_selector_states`'
+    first) kept to the joints the selector says an artist would place, each moved where it says,
+    and rooted where `root_finder` says (else at the curve skeleton's root), in the mesh's frame."""
     hidden, curve, cube = states
     selected = move_and_keep(curve, *selector.decide(hidden), selector.config)
     if root_finder is not None:
