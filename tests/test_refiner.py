@@ -109,6 +109,23 @@ def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_th
     assert l1[0] < l1[1]
 
 
+def test_the_training_poses_move_weighted_vertices_as_the_deformation_benchmark_does() -> None:
+    from rigcli.skinning.lbs import linear_blend_skinning, pose_transforms, random_pose
+    from rigcli.skinning.train_refiner import posed_candidates
+
+    vertices, faces, skeleton = two_fingers()
+    surface, candidates, features, real = candidates_of(vertices, faces, skeleton)
+    shares = candidate_shares(features[..., 1], real, 0)
+    posed = posed_candidates(surface, skeleton, candidates, poses=2)
+    # The benchmark's poses, drawn from the same seed, and its skinning of the same weights.
+    rng, cube_skeleton = np.random.default_rng(0), surface.cube.apply_skeleton(skeleton)
+    for pose in range(2):
+        transforms = pose_transforms(cube_skeleton, random_pose(cube_skeleton, rng))
+        expected = linear_blend_skinning(surface.vertices, on_bones(candidates, real, shares, len(skeleton)), transforms)
+        np.testing.assert_allclose((shares[..., None] * posed[:, :, pose]).sum(axis=1), expected, atol=1e-5)
+        assert np.abs(expected - surface.vertices).max() > 0.01
+
+
 @requires_shared
 @pytest.mark.slow
 def test_rig_train_refiner_writes_a_checkpoint_rig_reads(tmp_path) -> None:

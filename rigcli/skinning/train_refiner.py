@@ -5,6 +5,7 @@ candidates, cached in the run folder. The first pass trains on those (in `OUT/fi
 frozen, the second on them and the first's `context_features`. Every `HELD_OUT`th rig by sorted name
 is held out, as `benchmarks/skinning_quality.py --every 14` scores them, and validates: the mean over
 those meshes of the average L1 per vertex of the floored weights (the prior's is logged at the start).
+The loss is the benchmarks' two measures: that L1 and the deformation error in random poses.
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ import torch
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import read_checkpoint
-from rigcli.skinning.heat import bone_heat, sparse_rows
+from rigcli.rig import Skeleton
+from rigcli.skinning.heat import Surface, bone_heat, sparse_rows
+from rigcli.skinning.lbs import pose_transforms, random_pose
 from rigcli.skinning.refine import (FLOOR, PART_SIZE, RefinerConfig, candidate_features, candidate_shares,
                                     context_features)
 from rigcli.skinning.refiner_net import RefinerNet
@@ -30,12 +33,16 @@ log = logging.getLogger("rigcli")
 HELD_OUT = 14
 # Weight of the corrections' mean square in the loss, of the first pass and of the second.
 PENALTY = {False: 0.1, True: 0.5}
+# Random poses the deformation term moves each vertex by, and that term's weight in the loss.
+POSES = 4
+DEFORMATION = 5.0
 
 
 def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
     """One rig's `candidate_features` of its welded vertices, the artist's weights on those
-    candidates (`target`), how many of the mesh's vertices each welded one stands for, and what the
-    second pass's context needs: the candidates, the vertices' parts and the count of bones."""
+    candidates (`target`), where each candidate alone moves each vertex in random poses (`posed`), how
+    many of the mesh's vertices each welded one stands for, and what the second pass's context needs:
+    the candidates, the vertices' parts and the count of bones."""
     mesh = load_mesh(obj)
     skeleton, truth = read_rignet(rig, len(mesh.vertices))
     surface, heads, tails, prior = bone_heat(mesh.vertices, mesh.faces, skeleton)
@@ -45,14 +52,29 @@ def refiner_example(obj: Path, rig: Path, count: int) -> dict[str, np.ndarray]:
     first[surface.vertex_of[::-1]] = np.arange(len(mesh.vertices))[::-1]
     target = np.take_along_axis(truth[first].toarray(), candidates, axis=1) * real
     return {"features": features, "target": target.astype(np.float32), "real": real,
+            "posed": posed_candidates(surface, skeleton, candidates),
             "count": np.bincount(surface.vertex_of).astype(np.float32), "candidates": candidates,
             "parts": surface.parts, "joints": len(skeleton)}
+
+
+def posed_candidates(surface: Surface, skeleton: Skeleton, candidates: np.ndarray, poses: int = POSES) -> np.ndarray:
+    """`(V,K,poses,3)` where each welded vertex goes, in its unit cube, if each candidate bone alone
+    moves it, in each of `poses` random poses (as `deformation_error` poses, seeded)."""
+    rng = np.random.default_rng(0)
+    skeleton = surface.cube.apply_skeleton(skeleton)
+    moved = []
+    for _ in range(poses):
+        transforms = pose_transforms(skeleton, random_pose(skeleton, rng))[candidates]
+        moved.append(np.einsum("vkab,vb->vka", transforms[..., :3, :3], surface.vertices) + transforms[..., :3, 3])
+    return np.stack(moved, axis=2).astype(np.float32)
 
 
 def cached_examples(folder: Path, names: list[str], cache: Path, count: int, workers: int = 2) -> list[dict]:
     """`refiner_example` of each rig `names` of `folder`, made once into `cache`."""
     cache.mkdir(parents=True, exist_ok=True)
-    missing = [name for name in names if not (cache / f"{name}.npz").exists()]
+    # A cache made before a key was added to `refiner_example` lacks it: those rigs are made again.
+    missing = [name for name in names if not (cache / f"{name}.npz").exists()
+               or "posed" not in np.load(cache / f"{name}.npz").files]
     with ProcessPoolExecutor(workers) as pool:
         for name, example in zip(missing, pool.map(refiner_example, [folder / f"{n}.obj" for n in missing],
                                                    [folder / f"{n}_rig.txt" for n in missing], [count] * len(missing))):
@@ -116,6 +138,7 @@ def train_pass(model: RefinerNet, second: bool, examples: list[dict], held_out: 
     base = torch.as_tensor(np.concatenate([e["base"] for e in examples]))
     target = torch.as_tensor(np.concatenate([e["target"] for e in examples]))
     real = torch.as_tensor(np.concatenate([e["real"] for e in examples]))
+    posed = torch.as_tensor(np.concatenate([e["posed"] for e in examples]))
     # Each mesh weighs the same within its group, and the one-part and the many-part meshes weigh
     # half each, as the benchmarks score them apart: most training meshes have many parts.
     one_part = [bool((e["features"][:, 0, PART_SIZE] == 0).all()) for e in examples]
@@ -127,17 +150,25 @@ def train_pass(model: RefinerNet, second: bool, examples: list[dict], held_out: 
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         rows = torch.multinomial(share, size, replacement=True, generator=generator)
-        return features[rows], base[rows], target[rows], real[rows]
+        return features[rows], base[rows], target[rows], real[rows], posed[rows]
 
     def objective(model: torch.nn.Module, inputs: tuple[torch.Tensor, ...]) -> torch.Tensor:
         # The benchmarks' L1, not a cross-entropy: that one blends a vertex's bones where artists
         # differ. The penalty keeps the weights where the training rigs' artists disagree with them
         # only by their own habits, which rigs from elsewhere do not share.
-        features, base, target, real = inputs
+        features, base, target, real, posed = inputs
         corrections = model(features, second)
         logits = (base + corrections).masked_fill(~real, -torch.inf)
-        l1 = (torch.softmax(logits, dim=1) - target).abs().sum(dim=1).mean()
-        return l1 + PENALTY[second] * (corrections * real).square().mean()
+        shares = torch.softmax(logits, dim=1)
+        l1 = (shares - target).abs().sum(dim=1).mean()
+        # The benchmarks' deformation, as L1 counts a weight on a bone that moves the vertex as its
+        # neighbour does as much as one on a bone that moves it far: against the artist's weights on
+        # the candidates, made whole (a vertex the artist weights to none of them has no aim).
+        held = target.sum(dim=1, keepdim=True)
+        aim = target / held.clamp_min(1e-6)
+        moved = ((shares - aim)[..., None, None] * posed).sum(dim=1).norm(dim=-1).mean(dim=1)
+        deformation = (moved * (held[:, 0] > 0)).mean()
+        return l1 + DEFORMATION * deformation + PENALTY[second] * (corrections * real).square().mean()
 
     def validate(model: torch.nn.Module) -> dict[str, float]:
         shares = []
