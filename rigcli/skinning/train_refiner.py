@@ -110,6 +110,7 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
     names, held = split(folder, exclude)
     examples = cached_examples(folder, names, out / "cache", model_config.candidates)
     held_out = cached_examples(folder, held, out / "cache", model_config.candidates)
+    torch.manual_seed(config.seed)
     model = RefinerNet(model_config)
     prior = [candidate_shares(e["features"][..., 1], e["real"], 0) for e in held_out]
     log.info("%d meshes, %d vertices to train on; %d held out; held-out prior L1 %.4f", len(examples),
