@@ -146,17 +146,6 @@ def test_rig_train_refiner_writes_a_checkpoint_rig_reads(tmp_path) -> None:
     weights = load_refiner(last)(vertices, faces, skeleton)
     np.testing.assert_allclose(weights.sum(axis=1), 1, atol=1e-5)
 
-    # A one-pass refiner given as --init is the finished first pass: only the second trains.
-    trained = torch.load(last, weights_only=True)
-    one_pass = {name[len("first."):]: tensor + 0.01 for name, tensor in trained["model"].items() if name.startswith("first.")}
-    torch.save({"model": one_pass, "model_config": trained["model_config"], "step": 20}, tmp_path / "one_pass.pt")
-    (tmp_path / "again").mkdir()
-    (tmp_path / "again" / "cache").symlink_to(tmp_path / "run" / "cache")
-    again = torch.load(train_refiner(data, tmp_path / "again", RefinerConfig(), config, init=tmp_path / "one_pass.pt"),
-                       weights_only=True)["model"]
-    assert all(torch.equal(again[f"first.{name}"], tensor) for name, tensor in one_pass.items())
-    assert not (tmp_path / "again" / "first").exists() and again["second.mlp.2.weight"].abs().sum() > 0
-
 
 def test_without_an_installed_refiner_the_weights_are_the_prior_and_rig_says_so(
     monkeypatch: pytest.MonkeyPatch, tmp_path, caplog: pytest.LogCaptureFixture

@@ -19,7 +19,6 @@ import torch
 
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import read_checkpoint
 from rigcli.rig import Skeleton
 from rigcli.skinning.heat import Surface, bone_heat, sparse_rows
 from rigcli.skinning.lbs import pose_transforms, random_pose
@@ -103,10 +102,7 @@ def mean_l1(examples: list[dict], shares: list[np.ndarray]) -> float:
 
 def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: TrainConfig,
                   exclude: tuple[str, ...] = (), device: str = "cpu", init: Path | None = None) -> Path:
-    """Train on `folder`'s rigs but the held-out ones and those whose names start with `exclude`.
-
-    `init`, a two-pass refiner, is fine-tuned; a one-pass one is taken as the finished first pass,
-    and only the second trains."""
+    """Train on `folder`'s rigs but the held-out ones and those whose names start with `exclude`."""
     names, held = split(folder, exclude)
     examples = cached_examples(folder, names, out / "cache", model_config.candidates)
     held_out = cached_examples(folder, held, out / "cache", model_config.candidates)
@@ -117,11 +113,7 @@ def train_refiner(folder: Path, out: Path, model_config: RefinerConfig, config: 
              sum(len(e["features"]) for e in examples), len(held_out), mean_l1(held_out, prior))
     for e in examples + held_out:
         e["base"] = e["features"][..., 1]
-    first = read_checkpoint(init, "refiner")[0] if init is not None else {}
-    if first and not any(name.startswith("first.") for name in first):
-        model.first.load_state_dict(first)
-    else:
-        train_pass(model, False, examples, held_out, config, out / "first", device, init)
+    train_pass(model, False, examples, held_out, config, out / "first", device, init)
 
     model.first.requires_grad_(False)
     for e in examples + held_out:
