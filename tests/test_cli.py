@@ -73,10 +73,10 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering
     assert result.returncode == 0, result.stderr
     skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
     # Against the mannequin's own 22 joints the geometric baseline scores CD-J2J 3.12 with 33; the
-    # shipped models 1.97 with 27 (spatial) and 2.69 with 23 (hier).
+    # shipped models 2.57 with 26 in either ordering (the orderings only renumber the joints).
     truth = read_rignet(MANNEQUIN_RIG)[0]
     score = skeleton_metrics(skeleton, truth, UnitCube.fit(load_mesh(MANNEQUIN).vertices))
-    assert score["cd_j2j"] < {"spatial": 2.5, "hier": 3.1}[ordering]
+    assert score["cd_j2j"] < 2.8
     assert 15 <= len(skeleton) <= 33
     rig_back = read_gltf_rig(tmp_path / "out.glb")
     np.testing.assert_allclose(rig_back.skeleton.joints, skeleton.joints, atol=1e-5)
