@@ -38,17 +38,19 @@ def bone_segments(skeleton: Skeleton) -> np.ndarray:
 
 def point_segment_distances(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Distance `(P,)` from each point to the nearest of the segments `(S,2,3)`."""
-    return nearest_on_segments(points, segments)[1]
+    return nearest_segments(points, segments)[2]
 
 
-def nearest_on_segments(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For each point `(P,3)`, the nearest point `(P,3)` on any of the segments `(S,2,3)` and its distance `(P,)`."""
+def nearest_segments(points: np.ndarray, segments: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each point `(P,3)`, the nearest of the segments `(S,2,3)`: its index `(P,)`, where on it
+    the nearest point lies (`segment_fractions`) `(P,)`, and the distance to it `(P,)`."""
     start, direction = segments[:, 0], segments[:, 1] - segments[:, 0]
-    nearest = start[None] + segment_fractions(points, segments)[..., None] * direction[None]  # (P,S,3)
+    fractions = segment_fractions(points, segments)
+    nearest = start[None] + fractions[..., None] * direction[None]  # (P,S,3)
     distances = np.linalg.norm(points[:, None, :] - nearest, axis=2)
     closest = distances.argmin(axis=1)
     rows = np.arange(len(points))
-    return nearest[rows, closest], distances[rows, closest]
+    return closest, fractions[rows, closest], distances[rows, closest]
 
 
 def segment_fractions(points: np.ndarray, segments: np.ndarray) -> np.ndarray:

@@ -123,8 +123,7 @@ class Rigger:
             template = self.template_skeleton(prepared.mesh, turned) if turned is not None else None
             if template is not None:
                 return template
-            states = (turned[0][0], *turned[1:]) if turned is not None else None  # at the mesh's own turn
-            return name_joints(self.generated_skeleton(prepared, states), self.naming)
+            return name_joints(self.generated_skeleton(prepared, turned), self.naming)
 
     def bind(self, mesh: Mesh, skeleton: Skeleton, prepared: Prepared | None = None) -> Rig:
         """`mesh` bound to `skeleton` by the skinning weights (from `prepared`, the mesh's, where the
@@ -145,8 +144,8 @@ class Rigger:
                 return skinning_prior(mesh.vertices, mesh.faces, skeleton, solid=solid)
             return refiner(mesh.vertices, mesh.faces, skeleton, solid=solid)
 
-    def generated_skeleton(self, prepared: Prepared, states: tuple | None = None) -> Skeleton:
-        """The learned skeleton of the prepared mesh (from its `selector_states`, where they are made
+    def generated_skeleton(self, prepared: Prepared, turned: tuple | None = None) -> Skeleton:
+        """The learned skeleton of the prepared mesh (from its `turned_states`, where they are made
         already), or with `generator` "geometric" its simplified curve skeleton (no model; see
         rigcli.skeleton.geometric), its joints numbered in `ordering`."""
         from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
@@ -155,16 +154,10 @@ class Rigger:
             mesh = prepared.mesh
             return ordered(geometric_skeleton(mesh.vertices, mesh.faces, solid=prepared.solid(RESOLUTION)), self.ordering)
         # Imported here: rigging to a given skeleton, or to the curve skeleton, never needs the selector.
-        from rigcli.skeleton.generate import learned_skeleton
+        from rigcli.skeleton.generate import at_own_turn, learned_skeleton
 
-        states = states or self.selector_states(prepared)
+        states = at_own_turn(turned or self.turned_states(prepared, 1))
         return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
-
-    def selector_states(self, prepared: Prepared) -> tuple:
-        """The prepared mesh's selector states at its own turn (`turned_states`' first), which the
-        learned skeleton is made from."""
-        hidden, curve, cube = self.turned_states(prepared, 1)
-        return hidden[0], curve, cube
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
         """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),

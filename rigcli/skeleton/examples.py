@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rigcli.data.dataset import is_held_out
 from rigcli.errors import RigcliError
 from rigcli.eval.skeleton import animator_root
 from rigcli.io.mesh import load_mesh
@@ -98,3 +99,10 @@ def load_rig_examples(selector: Selector, folder: Path, exclude: tuple[str, ...]
     if missing:
         torch.save({"key": key, "examples": examples}, cache)
     return [examples[name] for name in names if name in examples and not name.startswith(exclude)]
+
+
+def held_out_split(examples: list[RigExample], percent: int) -> tuple[list[RigExample], list[RigExample]]:
+    """`examples` to train on, and those held out as the selector's training held its rigs out
+    (`is_held_out` at `percent`)."""
+    return ([e for e in examples if not is_held_out(e.name, percent)],
+            [e for e in examples if is_held_out(e.name, percent)])

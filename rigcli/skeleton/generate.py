@@ -33,11 +33,16 @@ def turned_selector_states(
     return selector.hidden(*(np.stack(parts) for parts in zip(*turned))), curve, cube
 
 
+def at_own_turn(states: tuple[np.ndarray, Skeleton, UnitCube]) -> tuple[np.ndarray, Skeleton, UnitCube]:
+    """`turned_selector_states`' states `(J,width)` at the mesh's own turn (the first), with its curve and cube."""
+    hidden, curve, cube = states
+    return hidden[0], curve, cube
+
+
 def learned_skeleton(
     selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None
 ) -> Skeleton:
-    """The curve skeleton of a mesh's selector states at its own turn (`turned_selector_states`'
-    first) kept to the joints the selector says an artist would place, each moved where it says,
+    """The curve skeleton of a mesh's selector states at its own turn (`at_own_turn`) kept to the joints the selector says an artist would place, each moved where it says,
     and rooted where `root_finder` says (else at the curve skeleton's root), in the mesh's frame."""
     hidden, curve, cube = states
     selected = move_and_keep(curve, *selector.decide(hidden), selector.config)

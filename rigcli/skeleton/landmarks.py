@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rigcli.models import ModelConfig, read_arrays
+from rigcli.models import read_arrays
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.names import SIDES
-from rigcli.skeleton.root import pointed
+from rigcli.skeleton.root import PointingConfig, pointed
 
 CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
 LIMB = ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase")
@@ -31,15 +31,10 @@ PAIRS = np.arange(len(CENTRE), len(LANDMARKS)).reshape(-1, 2)
 
 
 @dataclass
-class LandmarkConfig(ModelConfig):
-    """The landmark finder's sizes (`width`: the selector's, which it reads), and its settings: each
-    offset is at most `offset` along each axis (in the unit cube); a body is a humanoid when its
-    likelihood is at least `threshold`; `selector` is the digest of the selector it reads."""
+class LandmarkConfig(PointingConfig):
+    """The landmark finder's: a body is a humanoid when its likelihood is at least `threshold`."""
 
-    hidden: int = 64
-    offset: float = 0.25
     threshold: float = 0.5
-    selector: str = ""
 
 
 class LandmarkFinder:

@@ -16,23 +16,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rigcli.geometry import segment_fractions
+from rigcli.geometry import nearest_segments
 from rigcli.models import ModelConfig, read_arrays
 from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.rig import Skeleton, default_names
 
 
 @dataclass
-class RootConfig(ModelConfig):
-    """The root finder's sizes (`width`: the selector's, which it reads), and its settings: the
-    offset is at most `offset` along each axis (in the unit cube); a joint within `snap` of the
-    root is the root, no new joint beside it; `selector` is the digest of the selector it reads
-    (`Selector.digest`)."""
+class PointingConfig(ModelConfig):
+    """A head over the selector's states that places points (`pointed`): its sizes (`width`: the
+    selector's, which it reads); each point's offset is at most `offset` along each axis (in the
+    unit cube); `selector` is the digest of the selector it reads (`Selector.digest`)."""
 
     hidden: int = 64
     offset: float = 0.25
-    snap: float = 0.03
     selector: str = ""
+
+
+@dataclass
+class RootConfig(PointingConfig):
+    """The root finder's: a joint within `snap` of the root is the root, no new joint beside it."""
+
+    snap: float = 0.03
 
 
 class RootFinder:
@@ -70,13 +75,11 @@ def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
     distances = np.linalg.norm(joints - position, axis=1)
     if distances.min() <= snap or len(bones) == 0:
         return Skeleton.from_bones(joints, bones, int(distances.argmin()), skeleton.names)
-    segments = joints[bones]
-    along = segment_fractions(position[None], segments)[0]
-    on_bones = segments[:, 0] + along[:, None] * (segments[:, 1] - segments[:, 0])
-    nearest = int(np.linalg.norm(on_bones - position, axis=1).argmin())
+    closest, fraction, _ = nearest_segments(position[None], joints[bones])
+    nearest, along = int(closest[0]), float(fraction[0])
     new = len(joints)
-    if along[nearest] <= 0 or along[nearest] >= 1:
-        joined = [[bones[nearest, int(along[nearest] >= 1)], new]]
+    if along <= 0 or along >= 1:
+        joined = [[bones[nearest, int(along >= 1)], new]]
     else:
         joined = [[bones[nearest, 0], new], [new, bones[nearest, 1]]]
         bones = np.delete(bones, nearest, axis=0)

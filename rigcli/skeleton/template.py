@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigcli.geometry import bone_segments, point_segment_distances, segment_fractions, unit
+from rigcli.geometry import bone_segments, nearest_segments, point_segment_distances, unit
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.generate import learned_skeleton
+from rigcli.skeleton.generate import at_own_turn, learned_skeleton
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector
@@ -109,10 +109,8 @@ def with_extra_parts(template: Skeleton, generated: Skeleton, reach: float) -> S
 def nearest_joint(skeleton: Skeleton, point: np.ndarray) -> int:
     """The joint at the nearer end of `skeleton`'s bone nearest `point` (the hips, not a thigh, for
     where a tail leaves the body; the hand for a finger beyond it)."""
-    segments = skeleton.joints[skeleton.bones]
-    along = segment_fractions(point[None], segments)[0]
-    nearest = int(np.linalg.norm(segments[:, 0] + along[:, None] * (segments[:, 1] - segments[:, 0]) - point, axis=1).argmin())
-    return int(skeleton.bones[nearest, int(along[nearest] > 0.5)])
+    closest, along, _ = nearest_segments(point[None], skeleton.joints[skeleton.bones])
+    return int(skeleton.bones[closest[0], int(along[0] > 0.5)])
 
 
 def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) -> Skeleton:
@@ -218,6 +216,6 @@ def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
     hidden, curve, cube = states
     landmarks = mirrored_pairs(sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints)))))
     template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
-    generated = learned_skeleton(selector, (hidden[0], curve, cube))
+    generated = learned_skeleton(selector, at_own_turn(states))
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)

@@ -19,11 +19,10 @@ import torch.nn as nn
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 
-from rigcli.data.dataset import is_held_out
 from rigcli.errors import RigcliError
 from rigcli.eval.skeleton import chamfer
 from rigcli.io.atomic import atomic_output
-from rigcli.skeleton.examples import TURNS, RigExample, load_rig_examples
+from rigcli.skeleton.examples import TURNS, RigExample, held_out_split, load_rig_examples
 from rigcli.skeleton.select import Selector, SelectorConfig, keep_mask
 from rigcli.skeleton.selector_net import pad
 from rigcli.skeleton.train_selector import keep_and_move_loss
@@ -115,11 +114,9 @@ def train_keep(folder: Path, selector: Selector, out: Path, config: TrainConfig,
     whose name starts with an `exclude` prefix and the `validation_percent` held out as the selector's
     were; returns the last checkpoint (`with_keep_head` writes it into a copy of the selector)."""
     out.mkdir(parents=True, exist_ok=True)
-    examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
+    training, held_out = held_out_split(load_rig_examples(selector, folder, exclude, out / "examples.pt"), validation_percent)
     reach = selector.config.reach
-    targets = [one_to_one_targets(e.joints[0], e.artist[0], reach) for e in examples]
-    held_out = [i for i, e in enumerate(examples) if is_held_out(e.name, validation_percent)]
-    training = [i for i, e in enumerate(examples) if not is_held_out(e.name, validation_percent)]
+    targets = lambda examples: [one_to_one_targets(e.joints[0], e.artist[0], reach) for e in examples]
     if not training:
         raise RigcliError(f"no usable artist rigs under {folder}")
     log.info("%d rigs to train on, %d held out", len(training), len(held_out))
@@ -127,10 +124,9 @@ def train_keep(folder: Path, selector: Selector, out: Path, config: TrainConfig,
     model = KeepHead(selector.config.width, reach)
     model.linear.load_state_dict({"weight": torch.as_tensor(selector.weights["head.1.weight"]),
                                   "bias": torch.as_tensor(selector.weights["head.1.bias"])})
-    pick = lambda indices: ([examples[i] for i in indices], [targets[i] for i in indices])
-    return train(model, {"kind": "keep", "width": selector.config.width, "reach": reach}, make_batch(*pick(training)),
-                 validation(*pick(held_out), selector.config), config, out, device, objective=keep_loss,
-                 init=init)
+    return train(model, {"kind": "keep", "width": selector.config.width, "reach": reach},
+                 make_batch(training, targets(training)), validation(held_out, targets(held_out), selector.config),
+                 config, out, device, objective=keep_loss, init=init)
 
 
 def with_keep_head(selector: Path, head: Path, output: Path) -> None:

@@ -20,19 +20,19 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from rigcli.data.dataset import is_held_out
 from rigcli.data.synth.draft import Draft, finish
 from rigcli.data.synth.generate import FAMILIES
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.retarget import NEEDED, named_roles
 from rigcli.models import read_checkpoint
-from rigcli.skeleton.examples import TURNS, RigExample, example_of, load_rig_examples
+from rigcli.skeleton.examples import TURNS, RigExample, example_of, held_out_split, load_rig_examples
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.names import SPINE, humanoid_roles
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
+from rigcli.skeleton.train_root import PointingHead
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -42,30 +42,18 @@ SWAPPED = np.arange(len(LANDMARKS))
 SWAPPED[PAIRS] = PAIRS[:, ::-1]
 
 
-class LandmarkHead(nn.Module):
+class LandmarkHead(PointingHead):
     """The landmarks `(B,L,3)` of each curve skeleton from its joints' selector states and
     positions, and the logit `(B,)` that it is a humanoid."""
 
     def __init__(self, config: LandmarkConfig) -> None:
-        super().__init__()
-        self.config = config
-        count = len(LANDMARKS)
-        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, count))
-        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3 * count))
+        super().__init__(config, len(LANDMARKS))
         self.kind = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 1))
 
     def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """`hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
-        count = len(LANDMARKS)
-        scores = self.score(hidden).masked_fill(~mask[..., None], -torch.inf)
-        shares = torch.softmax(scores, dim=1)  # (B,J,L): over the joints
-        pooled = torch.einsum("bjl,bjc->blc", shares, hidden)
-        last = self.offset[2]
-        offsets = torch.einsum("blh,lch->blc", self.offset[1](self.offset[0](pooled)), last.weight.view(count, 3, -1))
-        offsets = offsets + last.bias.view(count, 3)  # each landmark's offset from its own pooled state only
-        positions = torch.einsum("bjl,bjc->blc", shares, joints) + self.config.offset * torch.tanh(offsets)
         mean = (hidden * mask[..., None]).sum(dim=1) / mask.sum(dim=1, keepdim=True)
-        return positions, self.kind(mean)[:, 0]
+        return self.points(hidden, joints, mask), self.kind(mean)[:, 0]
 
 
 def landmark_joints(names: tuple[str, ...], parents: np.ndarray) -> np.ndarray | None:
@@ -214,8 +202,7 @@ def train_landmarks(folder: Path, selector: Selector, out: Path, model_config: L
     returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
-    held_out = [e for e in examples if is_held_out(e.name, validation_percent)]
-    training = [e for e in examples if not is_held_out(e.name, validation_percent)]
+    training, held_out = held_out_split(examples, validation_percent)
     procedural, others = synth_examples(selector, synth, out / "synth.pt") if synth else ([], [])
     training += procedural + others
     humanoids = humanoid_names(folder) | {e.name for e in procedural}

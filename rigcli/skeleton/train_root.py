@@ -16,11 +16,10 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from rigcli.data.dataset import is_held_out
 from rigcli.errors import RigcliError
 from rigcli.models import read_checkpoint
-from rigcli.skeleton.examples import TURNS, RigExample, load_rig_examples
-from rigcli.skeleton.root import RootConfig
+from rigcli.skeleton.examples import TURNS, RigExample, held_out_split, load_rig_examples
+from rigcli.skeleton.root import PointingConfig, RootConfig
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
 from rigcli.training import TrainConfig, train
@@ -33,20 +32,37 @@ NEAR = 0.05
 SOFTNESS, MISSES = 0.01, 0.5
 
 
-class RootHead(nn.Module):
+class PointingHead(nn.Module):
+    """`count` points over each curve skeleton (root.py `pointed`, which `rig` runs): for each, a
+    softmax over the joints scored from their selector states, whose weighted mean, plus an offset
+    of at most `config.offset` per axis read from the weighted mean state alone, is the point."""
+
+    def __init__(self, config: PointingConfig, count: int) -> None:
+        super().__init__()
+        self.config, self.count = config, count
+        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, count))
+        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3 * count))
+
+    def points(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """`(B,count,3)` from `hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
+        scores = self.score(hidden).masked_fill(~mask[..., None], -torch.inf)
+        shares = torch.softmax(scores, dim=1)  # (B,J,count): over the joints
+        pooled = torch.einsum("bjl,bjc->blc", shares, hidden)
+        last = self.offset[2]
+        offsets = torch.einsum("blh,lch->blc", self.offset[1](self.offset[0](pooled)), last.weight.view(self.count, 3, -1))
+        offsets = offsets + last.bias.view(self.count, 3)  # each point's offset from its own pooled state only
+        return torch.einsum("bjl,bjc->blc", shares, joints) + self.config.offset * torch.tanh(offsets)
+
+
+class RootHead(PointingHead):
     """The root `(B,3)` of each curve skeleton from its joints' selector states and positions."""
 
     def __init__(self, config: RootConfig) -> None:
-        super().__init__()
-        self.config = config
-        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 1))
-        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3))
+        super().__init__(config, 1)
 
     def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """`hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
-        shares = torch.softmax(self.score(hidden)[..., 0].masked_fill(~mask, -torch.inf), dim=-1)
-        pooled = torch.einsum("bj,bjc->bc", shares, hidden)
-        return torch.einsum("bj,bjc->bc", shares, joints) + self.config.offset * torch.tanh(self.offset(pooled))
+        return self.points(hidden, joints, mask)[:, 0]
 
 
 def make_batch(examples: list[RigExample]):
@@ -95,8 +111,7 @@ def train_root(folder: Path, selector: Selector, out: Path, model_config: RootCo
     `validation_percent` held out as the selector's were; returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
-    held_out = [e for e in examples if is_held_out(e.name, validation_percent)]
-    training = [e for e in examples if not is_held_out(e.name, validation_percent)]
+    training, held_out = held_out_split(examples, validation_percent)
     if not training:
         raise RigcliError(f"no usable artist rigs under {folder}")
     log.info("%d rigs to train on, %d held out", len(training), len(held_out))
