@@ -19,6 +19,7 @@ from test_motion import HUMANOIDS, assert_walks_sanely
 from rigcli.data.synth.body import Box, Capsule, body_mesh
 from rigcli.data.synth.draft import VOXELS_ACROSS, Draft
 from rigcli.data.synth.humanoid import sample_humanoid
+from rigcli.errors import RigcliError
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import landmarks_path
@@ -26,11 +27,13 @@ from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import vertical_turns
-from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, matched_pairs, mirrored_pairs,
-                                      sided)
+from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, ensemble, load_landmark_finder,
+                                      matched_pairs, mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
-from rigcli.skeleton.train_landmarks import LandmarkHead, landmark_distances, landmark_joints, shape_landmark_joints
+from rigcli.skeleton.examples import TURNS, RigExample
+from rigcli.skeleton.train_landmarks import (LandmarkHead, landmark_distances, landmark_joints, make_batch,
+                                           shape_landmark_joints)
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
 MIXAMO = tuple("mixamorig:" + name for name in (
@@ -50,10 +53,33 @@ def test_rig_runs_the_landmark_head_in_numpy_as_torch_runs_it() -> None:
     mask = torch.ones(1, 9, dtype=torch.bool)
     with torch.no_grad():
         positions, logit = head(torch.as_tensor(hidden)[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)
-    finder = LandmarkFinder(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})
+    finder = LandmarkFinder(config, [{name: tensor.numpy() for name, tensor in head.state_dict().items()}])
     np.testing.assert_allclose(finder.positions(hidden, joints), positions[0].numpy(), atol=1e-5)
     assert abs(finder.humanoid(hidden) - torch.sigmoid(logit[0]).item()) < 1e-5
 
+
+
+def test_an_ensemble_file_averages_its_heads_landmarks_side_with_side_and_their_likelihoods(tmp_path: Path) -> None:
+    config = LandmarkConfig(width=32, hidden=16)
+    hidden = np.random.default_rng(0).normal(size=(9, 32)).astype(np.float32)
+    joints = np.random.default_rng(1).normal(size=(9, 3))
+    states, found, likelihoods = [], [], []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        head = LandmarkHead(config).eval()
+        with torch.no_grad():
+            positions, logit = head(torch.as_tensor(hidden)[None], torch.as_tensor(joints, dtype=torch.float32)[None],
+                                    torch.ones(1, 9, dtype=torch.bool))
+        states.append({"model": head.state_dict(), "model_config": {"kind": "landmarks", **config.to_dict()}, "step": 1})
+        found.append(positions[0].numpy())
+        likelihoods.append(torch.sigmoid(logit[0]).item())
+    torch.save(ensemble(states), tmp_path / "two.pt")
+    finder = load_landmark_finder(tmp_path / "two.pt")
+    assert finder.config.members == 2
+    np.testing.assert_allclose(finder.positions(hidden, joints), (found[0] + matched_pairs(found[1], found[0])) / 2, atol=1e-5)
+    assert finder.humanoid(hidden) == pytest.approx(np.mean(likelihoods), abs=1e-5)
+    with pytest.raises(RigcliError, match="one-head landmark checkpoints"):
+        ensemble([ensemble(states), states[0]])
 
 @requires_shared
 @pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
@@ -93,6 +119,19 @@ def test_mirrored_pairs_are_mirror_images_about_their_middle() -> None:
     np.testing.assert_allclose(left[:, 0] - right[:, 0], landmarks[PAIRS[:, 0], 0] - landmarks[PAIRS[:, 1], 0])
     np.testing.assert_array_equal(mirrored[: PAIRS.min()], landmarks[: PAIRS.min()])
 
+
+
+def test_half_a_batch_is_humanoids_with_landmarks_as_many_the_artists_as_procedural_however_few_the_artists() -> None:
+    def example(name: str, kind: float) -> RigExample:  # `kind` rides in per_diagonal, to tell the drawn apart
+        return RigExample(np.zeros((TURNS, 3, 8), np.float32), np.zeros((TURNS, 3, 3), np.float32),
+                          np.zeros((TURNS, 1, 3), np.float32), np.array([-1]), ("hips",), 0, kind, name)
+
+    examples = [example("artist_human", 1.0)] + [example(f"synth_humanoid_{i}", 2.0) for i in range(9)]
+    examples.append(example("artist_fox", 3.0))
+    joints = [np.zeros(len(LANDMARKS), int)] * 10 + [None]
+    kinds = make_batch(examples, joints, {e.name for e in examples[:10]})(torch.Generator().manual_seed(0), 4000)[4]
+    assert (kinds[:1000] == 1.0).all() and (kinds[1000:2000] == 2.0).all()
+    assert 0.05 < (kinds[2000:] == 3.0).float().mean() < 0.13  # the other half any of the 11 rigs
 
 def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine_joint() -> None:
     names = ("pelvis", "spine_01", "spine_02", "neck_01", "head", "thigh_l", "calf_l", "foot_l", "thigh_r", "calf_r",

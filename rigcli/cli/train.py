@@ -191,17 +191,23 @@ def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tupl
 
 
 @command.command()
-@click.argument("checkpoint", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("checkpoints", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.argument("output", type=click.Path(path_type=Path))
 @click.option("--threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
               help="A selector's keep threshold, chosen on held-out rigs after training.")
-def export(checkpoint: Path, output: Path, threshold: float | None) -> None:
-    """Write CHECKPOINT's model weights and config (no optimizer state) to OUTPUT for weights/."""
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None) -> None:
+    """Write CHECKPOINTS' model weights and config (no optimizer state) to OUTPUT for weights/:
+    one checkpoint's, or several landmark finders' as one that averages them."""
+    states = [torch.load(checkpoint, map_location="cpu", weights_only=False) for checkpoint in checkpoints]
+    state = states[0]
+    if len(states) > 1:
+        from rigcli.skeleton.landmarks import ensemble
+
+        state = ensemble(states)
     model_config = dict(state["model_config"])
     if threshold is not None:
         if model_config["kind"] != "selector":
-            raise click.UsageError(f"--threshold is for a selector, and {checkpoint} is a {model_config['kind']} checkpoint")
+            raise click.UsageError(f"--threshold is for a selector, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
         model_config["threshold"] = threshold
     with atomic_output(output) as temporary:
         torch.save({"model": state["model"], "model_config": model_config, "step": state["step"]}, temporary)

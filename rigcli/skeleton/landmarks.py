@@ -4,7 +4,8 @@ Mixamo's skeleton (template.py).
 A small learned head over the joint selector's last hidden states (select.py), like the root finder
 (root.py): per landmark a softmax over the curve joints, whose weighted mean plus a short offset
 read from the joints it weighs is the landmark; and from the mean state, how likely the body is a
-humanoid. The selector reads a body at any turn about the vertical, so it cannot tell the
+humanoid. A file may hold several such heads, trained apart from different seeds, whose landmarks
+and likelihoods are averaged. The selector reads a body at any turn about the vertical, so it cannot tell the
 character's left from its right: each left/right pair is found as two unordered slots, and the
 sides are given afterwards in the mesh's frame, where a humanoid faces +Z with its left at +X (or
 stands sideways, facing along X).
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rigcli.errors import RigcliError
 from rigcli.models import read_arrays
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.skeleton.frames import vertical_turns
@@ -32,26 +34,31 @@ PAIRS = np.arange(len(CENTRE), len(LANDMARKS)).reshape(-1, 2)
 
 @dataclass
 class LandmarkConfig(PointingConfig):
-    """The landmark finder's: a body is a humanoid when its likelihood is at least `threshold`."""
+    """The landmark finder's: a body is a humanoid when its likelihood is at least `threshold`;
+    `members`: how many heads, trained apart, the file averages (`ensemble`)."""
 
     threshold: float = 0.5
+    members: int = 1
 
 
 class LandmarkFinder:
-    """The trained landmark finder as `rig` runs it: `LandmarkHead`'s forward pass (train_landmarks.py) in numpy."""
+    """The trained landmark finder as `rig` runs it: the mean of its heads' forward passes
+    (`LandmarkHead`'s, train_landmarks.py) in numpy."""
 
-    def __init__(self, config: LandmarkConfig, weights: Weights) -> None:
-        self.config, self.weights = config, weights
+    def __init__(self, config: LandmarkConfig, heads: list[Weights]) -> None:
+        self.config, self.heads = config, heads
 
     def positions(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`(L,3)` the `LANDMARKS` of one curve skeleton, pairs in either order, from its joints'
         selector states `hidden` `(J,width)` and its joints `(J,3)`, in their frame."""
-        return pointed(self.weights, hidden, joints, self.config.offset)
+        found = [pointed(weights, hidden, joints, self.config.offset) for weights in self.heads]
+        return np.mean([found[0], *(matched_pairs(landmarks, found[0]) for landmarks in found[1:])], axis=0)
 
     def humanoid(self, hidden: np.ndarray) -> float:
         """How likely the body whose curve joints' selector states are `hidden` `(J,width)` is a humanoid."""
-        logit = linear(self.weights, "kind.2", gelu(linear(self.weights, "kind.0", hidden.mean(axis=0))))[0]
-        return float(1 / (1 + np.exp(-float(logit))))
+        mean = hidden.mean(axis=0)
+        logits = [linear(weights, "kind.2", gelu(linear(weights, "kind.0", mean)))[0] for weights in self.heads]
+        return float(np.mean([1 / (1 + np.exp(-float(logit))) for logit in logits]))
 
     def positions_over_turns(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`positions` averaged over the body read at several turns about the vertical: `hidden`
@@ -120,4 +127,23 @@ def mirrored_pairs(landmarks: np.ndarray) -> np.ndarray:
 def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
     """The landmark finder of a checkpoint, as numpy (config inside; optimizer state ignored)."""
     weights, config = read_arrays(path, "landmarks")
-    return LandmarkFinder(LandmarkConfig(**config), weights)
+    config = LandmarkConfig(**config)
+    return LandmarkFinder(config, [member_weights(weights, member, config.members) for member in range(config.members)])
+
+
+def member_weights(weights: Weights, member: int, members: int) -> Weights:
+    """The weights of one of the `members` heads a file holds under `members.<member>.` (`ensemble`); a one-head file's as they are."""
+    if members == 1:
+        return weights
+    prefix = f"members.{member}."
+    return {name[len(prefix):]: array for name, array in weights.items() if name.startswith(prefix)}
+
+
+def ensemble(states: list[dict]) -> dict:
+    """One landmark checkpoint's state averaging the one-head landmark checkpoints' `states` (as
+    `torch.save` wrote them; all of one config), each head's weights under `members.<i>.`."""
+    configs = [{"members": 1, **state["model_config"]} for state in states]
+    if any(config != configs[0] for config in configs) or configs[0].get("kind") != "landmarks" or configs[0]["members"] != 1:
+        raise RigcliError("an ensemble is of one-head landmark checkpoints trained with one config")
+    model = {f"members.{i}.{name}": tensor for i, state in enumerate(states) for name, tensor in state["model"].items()}
+    return {"model": model, "model_config": {**configs[0], "members": len(states)}, "step": states[0]["step"]}

@@ -37,6 +37,7 @@ from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
 
+SYNTH = "synth_"  # how the procedural models' names start
 OTHER_SEEDS = 1_000_000  # the procedural non-humanoids' seeds, apart from the humanoids' and the test split's
 SWAPPED = np.arange(len(LANDMARKS))
 SWAPPED[PAIRS] = PAIRS[:, ::-1]
@@ -115,26 +116,33 @@ def synth_examples(selector: Selector, count: int, cache: Path) -> tuple[list[Ri
         rng = np.random.default_rng(seed)
         draft = sample_humanoid(rng)
         if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
-            humanoids.append(example(f"synth_humanoid_{seed}", draft, rng, seed))
+            humanoids.append(example(f"{SYNTH}humanoid_{seed}", draft, rng, seed))
         seed += 1
     families = [family for family in FAMILIES if family != "humanoid"]
     others = []
     for i in range(count):
         family, seed = families[i % len(families)], OTHER_SEEDS + i
         rng = np.random.default_rng(seed)
-        others.append(example(f"synth_{family}_{seed}", FAMILIES[family][0](rng), rng, seed))
+        others.append(example(f"{SYNTH}{family}_{seed}", FAMILIES[family][0](rng), rng, seed))
     torch.save(examples, cache)
     return humanoids, others
 
 
 def make_batch(examples: list[RigExample], joints: list[np.ndarray | None], humanoids: set[str]):
     """A function drawing `(hidden, joints, target, known, per_diagonal, humanoid, mask)` batches,
-    each rig at one of its turns: half of them humanoids with landmarks, half any rig."""
+    each rig at one of its turns: half of them humanoids with landmarks, as many the artists' as
+    procedural ones (the artists' conventions are what the landmarks are measured by, and they are
+    fewer), and half any rig."""
     landmarked = [i for i, j in enumerate(joints) if j is not None]
+    procedural = [i for i in landmarked if examples[i].name.startswith(SYNTH)]
+    groups = [group for group in ([i for i in landmarked if i not in procedural], procedural) if group]
 
     def batch(generator: torch.Generator, size: int) -> tuple[torch.Tensor, ...]:
         half = size // 2
-        chosen = [landmarked[i] for i in torch.randint(len(landmarked), (half,), generator=generator).tolist()]
+        counts = [half // len(groups)] * len(groups)
+        counts[-1] += half - sum(counts)
+        chosen = [group[i] for group, count in zip(groups, counts)
+                  for i in torch.randint(len(group), (count,), generator=generator).tolist()]
         chosen += torch.randint(len(examples), (size - half,), generator=generator).tolist()
         turns = torch.randint(TURNS, (size,), generator=generator).tolist()
         picked = [(examples[i], joints[i], t) for i, t in zip(chosen, turns)]
