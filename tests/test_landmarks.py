@@ -13,9 +13,11 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
+from click.testing import CliRunner
 
 from conftest import RIGGED, SHARED, TRAIN, requires_shared
 from test_motion import HUMANOIDS, assert_walks_sanely
+from rigcli.cli.train import command as train_command
 from rigcli.data.synth.body import Box, Capsule, body_mesh
 from rigcli.data.synth.draft import VOXELS_ACROSS, Draft
 from rigcli.data.synth.humanoid import sample_humanoid
@@ -26,12 +28,12 @@ from rigcli.models import landmarks_path
 from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
+from rigcli.skeleton.examples import TURNS, RigExample
 from rigcli.skeleton.frames import vertical_turns
-from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, ensemble, load_landmark_finder,
-                                      matched_pairs, mirrored_pairs, sided)
+from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
+                                      mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
-from rigcli.skeleton.examples import TURNS, RigExample
 from rigcli.skeleton.train_landmarks import (LandmarkHead, landmark_distances, landmark_joints, make_batch,
                                            shape_landmark_joints)
 
@@ -59,27 +61,33 @@ def test_rig_runs_the_landmark_head_in_numpy_as_torch_runs_it() -> None:
 
 
 
-def test_an_ensemble_file_averages_its_heads_landmarks_side_with_side_and_their_likelihoods(tmp_path: Path) -> None:
+def test_export_writes_landmark_heads_as_one_file_averaging_their_landmarks_side_with_side_and_likelihoods(tmp_path: Path) -> None:
     config = LandmarkConfig(width=32, hidden=16)
     hidden = np.random.default_rng(0).normal(size=(9, 32)).astype(np.float32)
     joints = np.random.default_rng(1).normal(size=(9, 3))
-    states, found, likelihoods = [], [], []
+    runs, found, likelihoods = [], [], []
     for seed in (0, 1):
         torch.manual_seed(seed)
         head = LandmarkHead(config).eval()
         with torch.no_grad():
             positions, logit = head(torch.as_tensor(hidden)[None], torch.as_tensor(joints, dtype=torch.float32)[None],
                                     torch.ones(1, 9, dtype=torch.bool))
-        states.append({"model": head.state_dict(), "model_config": {"kind": "landmarks", **config.to_dict()}, "step": 1})
+        runs.append(tmp_path / f"seed{seed}.pt")
+        torch.save({"model": head.state_dict(), "optimizer": {}, "model_config": {"kind": "landmarks", **config.to_dict()},
+                    "step": 3}, runs[-1])
         found.append(positions[0].numpy())
         likelihoods.append(torch.sigmoid(logit[0]).item())
-    torch.save(ensemble(states), tmp_path / "two.pt")
+    result = CliRunner().invoke(train_command, ["export", *map(str, runs), str(tmp_path / "two.pt")])
+    assert result.exit_code == 0, result.output
     finder = load_landmark_finder(tmp_path / "two.pt")
     assert finder.config.members == 2
     np.testing.assert_allclose(finder.positions(hidden, joints), (found[0] + matched_pairs(found[1], found[0])) / 2, atol=1e-5)
     assert finder.humanoid(hidden) == pytest.approx(np.mean(likelihoods), abs=1e-5)
-    with pytest.raises(RigcliError, match="one-head landmark checkpoints"):
-        ensemble([ensemble(states), states[0]])
+
+    result = CliRunner().invoke(train_command, ["export", str(tmp_path / "two.pt"), str(runs[0]), str(tmp_path / "three.pt")])
+    assert isinstance(result.exception, RigcliError) and "one-head landmark checkpoints" in str(result.exception)
+    assert not (tmp_path / "three.pt").exists()
+
 
 @requires_shared
 @pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
