@@ -13,6 +13,7 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
+import trimesh
 from click.testing import CliRunner
 
 from conftest import RIGGED, SHARED, TRAIN, requires_shared
@@ -33,7 +34,8 @@ from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
                                       mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
+from rigcli.skeleton.template import (FINGERS, ROLES, centred_in_limbs, finger_chains, finger_names, mixamo_skeleton,
+                                     with_extra_parts)
 from rigcli.skeleton.train_landmarks import (LandmarkHead, landmark_distances, landmark_joints, make_batch,
                                            shape_landmark_joints)
 
@@ -161,6 +163,22 @@ def test_a_humanoid_whose_names_do_not_map_has_the_same_landmarks_from_its_shape
     np.testing.assert_array_equal(shape_landmark_joints(skeleton.joints, skeleton.parents), by_names)
     chain = np.array([[0, y, 0] for y in range(5)], float)
     assert shape_landmark_joints(chain, np.array([-1, 0, 1, 2, 3])) is None
+
+
+def test_an_elbow_off_its_arms_axis_moves_across_the_arm_onto_it_and_one_beside_no_surface_stays() -> None:
+    arm = trimesh.creation.cylinder(radius=0.05, segment=[[0.1, 1.0, 0.0], [0.9, 1.0, 0.0]], sections=32)
+    body = trimesh.creation.cylinder(radius=0.2, segment=[[-0.5, 0.0, 0.0], [-0.5, 2.0, 0.0]], sections=32)
+    surface = trimesh.util.concatenate([arm, body])
+    mesh = Mesh.from_arrays(surface.vertices, surface.faces)
+    landmarks = np.zeros((len(LANDMARKS), 3))
+    for role, at in (("LeftArm", [0.2, 1.0, 0.0]), ("LeftForeArm", [0.5, 1.03, 0.02]), ("LeftHand", [0.8, 1.0, 0.0]),
+                     ("RightArm", [3.0, 1.0, 0.0]), ("RightForeArm", [3.3, 1.03, 0.02]), ("RightHand", [3.6, 1.0, 0.0])):
+        landmarks[LANDMARKS.index(role)] = at
+    centred = centred_in_limbs(landmarks, mesh)
+    np.testing.assert_allclose(centred[LANDMARKS.index("LeftForeArm")], [0.5, 1.0, 0.0], atol=2e-3)
+    np.testing.assert_allclose(centred[LANDMARKS.index("LeftHand")], [0.8, 1.0, 0.0], atol=2e-3)
+    right = [LANDMARKS.index(role) for role in ("RightArm", "RightForeArm", "RightHand")]
+    np.testing.assert_array_equal(centred[right], landmarks[right])
 
 def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:
     landmarks = {"Hips": [0, 1.0, 0], "Spine2": [0, 1.4, 0], "Neck": [0, 1.5, 0], "Head": [0, 1.6, 0]}
