@@ -19,9 +19,8 @@ from rigcli.preprocess import raycasting
 from rigcli.preprocess.normalize import UnitCube
 
 # Voxels along the input's largest extent. Parts survive however thin (they become slabs two voxels
-# thick), but gaps narrower than two voxels close: at 128 that is 1.6% of the model's size, about the
-# gap between a figure's fingers or between a tail and a leg, and 20k faces remesh in about 0.3 s on
-# two cores (256 keeps gaps half as wide but takes 1 s and yields 4x the triangles).
+# thick), but gaps narrower than two voxels close: at 128 that is about the gap between a figure's
+# fingers or between a tail and a leg. A finer grid keeps narrower gaps, in more time and triangles.
 RESOLUTION = 128
 
 # The offset, in voxels. It must exceed half a voxel so that the band of voxels nearer than it to a

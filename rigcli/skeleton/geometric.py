@@ -17,8 +17,7 @@ from rigcli.geometry import bridges, point_segment_distances, voxel_graph, voxel
 from rigcli.preprocess.remesh import solid_voxels
 from rigcli.rig import Skeleton, default_names
 
-# Voxels along the model's largest extent. Tuned on data/train with the three lengths below, which
-# are fractions of that extent; halving BONE_LENGTH lowers CD-J2J there by 4% but adds 70% more joints.
+# Voxels along the model's largest extent; the three lengths below are fractions of that extent.
 RESOLUTION = 64
 # Branches from a tip to a junction shorter than this are bumps on the surface, not limbs.
 SPUR_LENGTH = 0.05

@@ -1,11 +1,11 @@
 """Which of the curve skeleton's joints an artist would keep: a small learned selector.
 
 The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
-runs long: about twice as many joints as artists place. Keeping only its joints that lie near an
-artist's joint would score far better (weights/README.md). This model learns that choice: a few
-self-attention layers over the curve skeleton's joints, each described by where it is and by what
-the shape and the curve look like around it, say which joints to keep and how far to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
-a tip's very end or a junction's centre; artists put them an elbow's width off those).
+runs long: more joints than artists place, and not quite where. This model learns which to keep: a
+few self-attention layers over the curve skeleton's joints, each described by where it is and by
+what the shape and the curve look like around it, say which joints to keep and how far to move
+each towards where an artist would put it (curve joints sit on the solid's medial curve, at a tip's
+very end or a junction's centre; artists put them an elbow's width off those).
 """
 
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 Each sample becomes its mesh's curve skeleton, the features of its joints and, for each joint, the
 way to the nearest of the sample's own joints; a joint is a target when that is within the config's
-reach, and then that way is the move it should make. The curve skeletons take a tenth of a second
-a mesh and are cached in the run folder.
+reach, and then that way is the move it should make. The curve skeletons are cached in the run
+folder, so that a second run on the same shards skips making them.
 """
 
 from __future__ import annotations
