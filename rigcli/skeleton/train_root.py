@@ -9,7 +9,6 @@ that joint as a share of the mesh's bounding-box diagonal, plus a soft count of 
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +16,6 @@ import torch
 import torch.nn as nn
 
 from rigcli.errors import RigcliError
-from rigcli.models import read_checkpoint
 from rigcli.skeleton.examples import TURNS, RigExample, held_out_split, load_rig_examples
 from rigcli.skeleton.root import PointingConfig, RootConfig
 from rigcli.skeleton.select import Selector
@@ -118,11 +116,3 @@ def train_root(folder: Path, selector: Selector, out: Path, model_config: RootCo
     torch.manual_seed(config.seed)
     return train(RootHead(model_config), {"kind": "root", **model_config.to_dict()}, make_batch(training),
                  validation(held_out), config, out, device, objective=root_loss, init=init)
-
-
-def load_root_head(path: str | os.PathLike) -> RootHead:
-    """The root finder of a checkpoint as a torch module."""
-    weights, config = read_checkpoint(path, "root")
-    model = RootHead(RootConfig(**config))
-    model.load_state_dict(weights)
-    return model.eval()
