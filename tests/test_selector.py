@@ -16,10 +16,10 @@ from rigcli.models import selector_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame, vertical_turns
-from rigcli.skeleton.generate import selector_inputs
+from rigcli.skeleton.generate import at_own_turn, learned_skeleton, selector_inputs, turned_selector_states
 from rigcli.skeleton.postprocess import prune
 from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_inputs, joint_patches, keep_mask,
-                                   load_selector, select_joints, turned_inputs)
+                                   load_selector, move_and_keep, turned_inputs)
 from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
@@ -68,7 +68,8 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
     torch.manual_seed(0)
     model = JointSelector(config)
     assert fit_briefly(model, selection_loss, make_batch([example]), 300, 3e-3) < 0.05
-    chosen = select_joints(Selector(config, arrays(model)), curve, cloud)
+    selector = Selector(config, arrays(model))
+    chosen = move_and_keep(curve, *selector.predict(*joint_inputs(selector, curve, cloud)), config)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
 
@@ -141,10 +142,11 @@ def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place()
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
     selector = load_selector(selector_path())
-    cloud, curve, cube = selector_inputs(mesh, selector.config.points)
-    kept = select_joints(selector, curve, cloud)
-    in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
-    score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
+    states = turned_selector_states(mesh, selector, 1)
+    kept = learned_skeleton(selector, at_own_turn(states))  # as rig runs it, but for the root finder
+    _, curve, cube = states
+    curve = Skeleton(cube.invert(from_paper_frame(curve.joints)), curve.parents, curve.names)
+    score = lambda s: skeleton_metrics(s, truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)
     assert score(kept) < 0.7 * score(curve)
 

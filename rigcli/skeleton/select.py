@@ -123,12 +123,6 @@ def turned_inputs(positions: np.ndarray, patches: np.ndarray, features: np.ndarr
     return positions @ turn.T, turned, features
 
 
-def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
-    """The curve skeleton as the model keeps and moves it."""
-    probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))
-    return move_and_keep(curve, probabilities, moves, model.config)
-
-
 class Selector:
     """The trained selector as `rig` runs it: `JointSelector`'s forward pass (selector_net.py) in
     numpy over its weights, so that rigging never imports torch."""
