@@ -23,7 +23,7 @@ from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
-from rigcli.skeleton.tokens import ordered
+from rigcli.skeleton.order import ordered
 from rigcli.skinning import heat
 from rigcli.skinning.heat import skinning_prior
 from rigcli.stages import stage

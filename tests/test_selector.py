@@ -17,9 +17,8 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame, vertical_turns
 from rigcli.skeleton.generate import at_own_turn, learned_skeleton, selector_inputs, turned_selector_states
-from rigcli.skeleton.postprocess import prune
 from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_inputs, joint_patches, keep_mask,
-                                   load_selector, move_and_keep, turned_inputs)
+                                   load_selector, move_and_keep, prune, turned_inputs)
 from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 

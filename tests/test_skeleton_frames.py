@@ -14,7 +14,7 @@ from rigcli.pipeline import Rigger
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame, to_paper_frame
-from rigcli.skeleton.tokens import ordered
+from rigcli.skeleton.order import ordered
 
 
 def test_paper_frame_is_z_up_and_invertible() -> None:

@@ -1,7 +1,7 @@
 """The paper's frame: its tokens sort joints with z vertical, while rigcli's data is Y-up (glTF).
 
-Both the points the encoder reads and the joints the tokens hold are in the paper's frame inside
-the model; everything outside it is Y-up. These two maps are the only place the frames meet.
+The surface points and curve joints the learned models read are in the paper's frame, where they
+were trained; everything outside them is Y-up. These two maps are the only place the frames meet.
 """
 
 import numpy as np

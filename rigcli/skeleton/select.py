@@ -22,7 +22,6 @@ from scipy.spatial import cKDTree
 from rigcli.models import ModelConfig, read_arrays
 from rigcli.numpy_layers import Weights, block, gelu, layer_norm, linear
 from rigcli.rig import Skeleton
-from rigcli.skeleton.postprocess import prune
 
 # Neighbours of a joint among the surface points whose distances say how thick the body is there.
 NEIGHBOURS = (1, 8, 32)
@@ -35,7 +34,7 @@ PATCH = 32
 @dataclass
 class SelectorConfig(ModelConfig):
     """The selector's sizes, and three settings: a curve joint is a target when an artist's joint lies
-    within `reach` (8 of 128 bins), and is moved at most that far along each axis; joints whose
+    within `reach` (a sixteenth of the unit cube), and is moved at most that far along each axis; joints whose
     probability is above `threshold` are kept (the shipped value, so that training validates with
     it; `rig-train export --threshold` sets another, chosen on held-out artist rigs), but for those
     within `spacing` of a likelier kept joint."""
@@ -99,6 +98,21 @@ def keep_mask(probabilities: np.ndarray, joints: np.ndarray, threshold: float, s
     if keep.sum() < 2:
         keep[np.argsort(probabilities)[-2:]] = True
     return keep
+
+
+def prune(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
+    """The skeleton kept to the joints `keep` `(J,)` marks and its root; a dropped joint's children
+    hang from its nearest kept ancestor."""
+    keep = np.array(keep, bool)
+    keep[skeleton.root] = True
+    index = np.cumsum(keep) - 1
+    parents = []
+    for joint in np.flatnonzero(keep):
+        parent = skeleton.parents[joint]
+        while parent >= 0 and not keep[parent]:
+            parent = skeleton.parents[parent]
+        parents.append(index[parent] if parent >= 0 else -1)
+    return Skeleton(skeleton.joints[keep], np.array(parents), tuple(np.array(skeleton.names)[keep]))
 
 
 def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, config: SelectorConfig) -> Skeleton:
