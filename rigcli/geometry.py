@@ -76,24 +76,25 @@ def voxel_index(cells: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return index
 
 
-def voxel_graph(cells: np.ndarray, index: np.ndarray, pitch: float = 1.0) -> scipy.sparse.csr_matrix:
+def voxel_graph(cells: np.ndarray, index: np.ndarray) -> scipy.sparse.csr_matrix:
     """Links `(N,N)` from each of the voxels `cells` to its 26-neighbours among them in the
     `NEIGHBOURS` directions (each pair once: add the transpose for both ways), at their centres'
-    distance for voxels `pitch` wide; `index` is `voxel_index`'s."""
+    distance in voxels; `index` is `voxel_index`'s."""
     rows, cols, lengths = [], [], []
     for offset in NEIGHBOURS:
         other = index[tuple((cells + 1 + offset).T)]
         linked = np.flatnonzero(other >= 0)
         rows.append(linked)
         cols.append(other[linked])
-        lengths.append(np.full(len(linked), pitch * np.linalg.norm(offset)))
+        lengths.append(np.full(len(linked), np.linalg.norm(offset)))
     size = (len(cells), len(cells))
     return scipy.sparse.csr_matrix((np.concatenate(lengths), (np.concatenate(rows), np.concatenate(cols))), size)
 
 
-def bridges(occupancy: np.ndarray, cells: np.ndarray, index: np.ndarray, pitch: float = 1.0) -> scipy.sparse.csr_matrix:
+def bridges(occupancy: np.ndarray, cells: np.ndarray, index: np.ndarray) -> scipy.sparse.csr_matrix:
     """Straight links `(N,N)`, both ways, that join the 26-connected pieces of the voxels `cells`
-    (the True ones of `occupancy`) along a minimum spanning tree; `index` is `voxel_index`'s.
+    (the True ones of `occupancy`) along a minimum spanning tree, their lengths in voxels; `index`
+    is `voxel_index`'s.
 
     Candidate pairs come from the voxel Voronoi diagram: two neighbouring cells whose nearest
     voxels lie in different pieces; the spanning tree keeps each piece's shortest way out.
@@ -108,7 +109,7 @@ def bridges(occupancy: np.ndarray, cells: np.ndarray, index: np.ndarray, pitch: 
     b = np.concatenate([np.delete(owner, 0, axis).ravel() for axis in range(3)])
     keep = piece[a] != piece[b]
     a, b = a[keep], b[keep]
-    length = pitch * np.linalg.norm(cells[a] - cells[b], axis=1)
+    length = np.linalg.norm(cells[a] - cells[b], axis=1)
     # Shortest candidate per pair of pieces: sort by length, keep each pair's first.
     order = np.argsort(length, kind="stable")
     pairs = np.sort(np.stack([piece[a], piece[b]], axis=1)[order], axis=1)
