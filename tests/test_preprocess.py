@@ -48,8 +48,6 @@ def test_unit_cube_round_trip_and_bounds():
 
     skeleton = Skeleton(points[:4], np.array([-1, 0, 1, 1]), ("a", "b", "c", "d"))
     np.testing.assert_allclose(cube.apply_skeleton(skeleton).joints, unit[:4])
-    round_trip = cube.invert_skeleton(cube.apply_skeleton(skeleton))
-    np.testing.assert_allclose(round_trip.joints, points[:4], atol=1e-9)
 
 
 def test_unit_cube_rejects_a_point():

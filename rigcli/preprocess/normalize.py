@@ -37,6 +37,3 @@ class UnitCube:
 
     def apply_skeleton(self, skeleton: Skeleton) -> Skeleton:
         return skeleton.transformed(self.scale, -self.center * self.scale)
-
-    def invert_skeleton(self, skeleton: Skeleton) -> Skeleton:
-        return skeleton.transformed(1.0 / self.scale, self.center)
