@@ -28,8 +28,8 @@ from rigcli.skeleton.select import Selector, joint_inputs, turned_inputs
 log = logging.getLogger("rigcli")
 
 TURNS = 8
-# What a cached example holds and how: bump it when that changes (as `animator_root`'s rule did),
-# so that caches made before are made again rather than trained on.
+# What a cached example holds and how (the root's rule among it): bump it when that changes, so
+# that caches made before are made again rather than trained on.
 FORMAT = 2
 
 

@@ -4,9 +4,8 @@ The curve skeleton's junction nearest the solid's centre is often the chest or a
 bodies no curve joint, nor bone, passes near the pelvis at all, so no rule that picks a curve joint
 will do. A small learned head over the joint selector's last hidden states (select.py) says where
 the root is: a softmax over the curve joints whose weighted mean, plus a short offset read from
-the joints it weighs, is the root (it reaches roots off the curve, which picking the likeliest
-joint did not learn as well). The selected skeleton is then rooted there: at its joint there, or
-at a new joint where none is close.
+the joints it weighs, is the root, so that it reaches roots off the curve too. The selected
+skeleton is then rooted there: at its joint there, or at a new joint where none is close.
 """
 
 from __future__ import annotations
