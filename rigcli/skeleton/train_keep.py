@@ -3,9 +3,9 @@
 The selector was trained to keep every curve joint near an artist's joint, so where the curve
 skeleton puts several joints about one artist joint it keeps them all. Here each artist joint makes
 at most one curve joint a target, the nearest by an assignment of artist joints to curve joints
-(`one_to_one_targets`), and that joint's move is the way to it. The heads train on the cached
-`RigExample`s (examples.py) in minutes, and the trunk stays as it was, so the heads over its states
-(root.py) still fit.
+(`one_to_one_targets`), and that joint's move is the way to it. The head trains on the cached
+`RigExample`s (examples.py), and the trunk stays as it was, so the heads over its states (root.py)
+still fit.
 """
 
 from __future__ import annotations
