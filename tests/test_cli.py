@@ -72,8 +72,8 @@ def test_without_a_skeleton_the_shipped_model_makes_one(tmp_path: Path, ordering
                  "--ordering", ordering)
     assert result.returncode == 0, result.stderr
     skeleton = read_rignet(tmp_path / "out_rig.txt")[0]
-    # Against the mannequin's own 22 joints the geometric baseline scores CD-J2J 3.12 with 33; the
-    # shipped models 2.57 with 26 in either ordering (the orderings only renumber the joints).
+    # The bound lies below the geometric baseline's score against the mannequin's own joints, so
+    # only a learned skeleton passes, in either ordering (the orderings only renumber the joints).
     truth = read_rignet(MANNEQUIN_RIG)[0]
     score = skeleton_metrics(skeleton, truth, UnitCube.fit(load_mesh(MANNEQUIN).vertices))
     assert score["cd_j2j"] < 2.8

@@ -24,7 +24,7 @@ def inside_bounds(joints: np.ndarray, vertices: np.ndarray) -> bool:
     return bool(((joints >= low - voxel) & (joints <= high + voxel)).all())
 
 
-# Measured CD-J2J over seeds 0-5: humanoids 4.1-6.7, quadrupeds 2.9-4.5.
+# Each bound leaves a margin over the curve skeleton's CD-J2J on that family's model.
 @pytest.mark.parametrize("family, seed, bound", [("humanoid", 0, 6.0), ("quadruped", 1, 5.0)])
 def test_procedural_model_skeleton_is_close_to_its_truth(family: str, seed: int, bound: float) -> None:
     rig = generate(seed, family).rig

@@ -135,9 +135,9 @@ def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_p
 @requires_shared
 @pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
 def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:
-    # The pineapple's crown makes the curve skeleton branch again and again: 74 joints where the
-    # artist placed 30, CD-J2J 6.4. The selector keeps and moves 38 of them and scores 4.2; one that
-    # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
+    # The pineapple's crown makes the curve skeleton branch again and again, into far more joints
+    # than the artist placed. A selector that drops the wrong joints, or reads another frame than
+    # the curve's, scores no better than the curve.
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
     selector = load_selector(selector_path())
