@@ -68,7 +68,7 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
     model = JointSelector(config)
     assert fit_briefly(model, selection_loss, make_batch([example]), 300, 3e-3) < 0.05
     selector = Selector(config, arrays(model))
-    chosen = move_and_keep(curve, *selector.predict(*joint_inputs(selector, curve, cloud)), config)
+    chosen = move_and_keep(curve, *selector.decide(selector.hidden(*joint_inputs(selector, curve, cloud))), config)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
 
@@ -84,7 +84,7 @@ def test_rig_runs_the_shipped_selector_in_numpy_as_torch_runs_it() -> None:
     numpy_model, torch_model = load_selector(selector_path()), load_joint_selector(selector_path())
     cloud, curve, _ = selector_inputs(mesh, numpy_model.config.points)
     inputs = (curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud))
-    for ours, theirs in zip(numpy_model.predict(*inputs), predict(torch_model, *inputs)):
+    for ours, theirs in zip(numpy_model.decide(numpy_model.hidden(*inputs)), predict(torch_model, *inputs)):
         np.testing.assert_allclose(ours, theirs, atol=1e-5)
 
 

@@ -145,14 +145,10 @@ class Selector:
         self.config, self.weights = config, weights
         self.frequencies = np.pi * 2.0 ** np.arange(config.frequencies)
 
-    def predict(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it, from
-        the joints' positions about the cloud's centroid, `joint_patches` and `joint_features`."""
-        return self.decide(self.hidden(positions, patches, features))
-
     def hidden(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> np.ndarray:
         """`(J,width)` each joint's last hidden state, normed as the head reads it (the root finder
-        reads it too, root.py); of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
+        reads it too, root.py), from the joints' positions about the cloud's centroid,
+        `joint_patches` and `joint_features`; of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
         shape = positions.shape[:-1]
         # The curves' joints end to end: one matrix product per layer for them all.
         positions, patches, features = (a.reshape(-1, a.shape[-1]) for a in (positions, patches, features))
@@ -167,7 +163,8 @@ class Selector:
         return layer_norm(self.weights, "head.0", x).reshape(*shape, -1)
 
     def decide(self, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`predict`'s keep probabilities and moves from the joints' `hidden` states."""
+        """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it,
+        from the joints' `hidden` states."""
         out = linear(self.weights, "head.1", hidden).astype(np.float64)
         return 1 / (1 + np.exp(-out[:, 0])), self.config.reach * np.tanh(out[:, 1:])
 
