@@ -1,4 +1,4 @@
-"""The training loop both trainers share: AdamW with warm-up and cosine decay, clipping, bf16
+"""The training loop every model's trainer shares: AdamW with warm-up and cosine decay, clipping, bf16
 autocast, checkpoints with exact resume, periodic validation, a log file, and DistributedDataParallel
 when launched by `torchrun`.
 
