@@ -160,8 +160,8 @@ class Rigger:
         return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
-        """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),
-        which the template is made from."""
+        """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate):
+        the learned skeleton reads the first, the mesh's own turn, and the template all of them."""
         from rigcli.skeleton.generate import turned_selector_states
         from rigcli.skeleton.geometric import RESOLUTION
 
