@@ -11,7 +11,7 @@ import click
 from rigcli.choices import NAMINGS, SUFFIXES
 from rigcli.cli.common import EXIT_UNAVAILABLE, run
 from rigcli.cli.options import rigger_options
-from rigcli.errors import RigcliError
+from rigcli.errors import ModelMissing, RigcliError
 from rigcli.io.atomic import check_not_input, check_writable
 from rigcli.threads import use_one_thread
 
@@ -50,7 +50,7 @@ def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, 
     from rigcli.export.preview import image_format
     from rigcli.export.retarget import motion_roles
     from rigcli.io.bvh import read_bvh
-    from rigcli.pipeline import ModelMissing, Rigger
+    from rigcli.pipeline import Rigger
 
     if quiet:
         log.setLevel(logging.ERROR)
