@@ -21,7 +21,7 @@ from conftest import RIGGED, TRAIN, requires_shared
 from rigcli.cli.data import command as data_command
 from rigcli.data.augment import plausible_pose, pose_rig
 from rigcli.data.build import build_dataset, find_jobs, licence_family
-from rigcli.data.curate import curate
+from rigcli.data.curate import Curation, Rejected, clean_rig, fingerprint
 from rigcli.data.dataset import is_held_out, iter_samples
 from rigcli.data.stats import histogram
 from rigcli.data.synth.body import body_mesh, shape_weights
@@ -116,6 +116,21 @@ def test_the_same_seed_gives_the_same_pose() -> None:
 
 
 # Curation.
+
+
+def curate(samples: list[Sample]) -> tuple[list[Sample], Curation]:
+    """The samples kept, as the dataset builder keeps them: each cleaned (in its worker), then
+    admitted unless it duplicates an earlier one."""
+    curation, kept = Curation(), []
+    for sample in samples:
+        try:
+            rig, renormalized = clean_rig(sample.rig)
+        except Rejected as rejected:
+            curation.drop(sample.uuid, rejected.reason)
+            continue
+        if curation.admit(sample.uuid, fingerprint(rig), renormalized):
+            kept.append(Sample(rig, sample.points, sample.uuid, sample.category))
+    return kept, curation
 
 
 def test_curation_drops_duplicates_bad_bone_counts_and_bad_weights() -> None:

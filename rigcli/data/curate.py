@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
-from rigcli.io.npz import Sample
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Rig
 
@@ -97,16 +96,3 @@ class Curation:
     def counts(self) -> dict[str, int]:
         return {reason: len(names) for reason, names in sorted(self.dropped.items())}
 
-
-def curate(samples: list[Sample]) -> tuple[list[Sample], Curation]:
-    """The samples curation keeps, in order (rows renormalized where needed), and what it did."""
-    curation, kept = Curation(), []
-    for sample in samples:
-        try:
-            rig, renormalized = clean_rig(sample.rig)
-        except Rejected as rejected:
-            curation.drop(sample.uuid, rejected.reason)
-            continue
-        if curation.admit(sample.uuid, fingerprint(rig), renormalized):
-            kept.append(Sample(rig, sample.points, sample.uuid, sample.category))
-    return kept, curation
