@@ -42,8 +42,9 @@ def at_own_turn(states: tuple[np.ndarray, Skeleton, UnitCube]) -> tuple[np.ndarr
 def learned_skeleton(
     selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None
 ) -> Skeleton:
-    """The curve skeleton of a mesh's selector states at its own turn (`at_own_turn`) kept to the joints the selector says an artist would place, each moved where it says,
-    and rooted where `root_finder` says (else at the curve skeleton's root), in the mesh's frame."""
+    """The curve skeleton of a mesh's selector states at its own turn (`at_own_turn`), kept to the
+    joints the selector says an artist would place, each moved where it says, and rooted where
+    `root_finder` says (else at the curve skeleton's root), in the mesh's frame."""
     hidden, curve, cube = states
     selected = move_and_keep(curve, *selector.decide(hidden), selector.config)
     if root_finder is not None:
