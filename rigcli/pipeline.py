@@ -23,7 +23,7 @@ from rigcli.preprocess.orient import up_turn
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Rig, Skeleton
 from rigcli.skeleton.names import mixamo_names
-from rigcli.skeleton.tokens import ordered
+from rigcli.skeleton.order import ordered
 from rigcli.skinning import heat
 from rigcli.skinning.heat import skinning_prior
 from rigcli.stages import stage
@@ -160,8 +160,8 @@ class Rigger:
         return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
-        """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate),
-        which the template is made from."""
+        """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate):
+        the learned skeleton reads the first, the mesh's own turn, and the template all of them."""
         from rigcli.skeleton.generate import turned_selector_states
         from rigcli.skeleton.geometric import RESOLUTION
 

@@ -16,10 +16,9 @@ from rigcli.models import selector_path
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.frames import from_paper_frame, vertical_turns
-from rigcli.skeleton.generate import selector_inputs
-from rigcli.skeleton.postprocess import prune
+from rigcli.skeleton.generate import at_own_turn, learned_skeleton, selector_inputs, turned_selector_states
 from rigcli.skeleton.select import (Selector, SelectorConfig, joint_features, joint_inputs, joint_patches, keep_mask,
-                                   load_selector, select_joints, turned_inputs)
+                                   load_selector, move_and_keep, prune, turned_inputs)
 from rigcli.skeleton.selector_net import JointSelector, load_joint_selector, predict
 from rigcli.skeleton.train_selector import CurveExample, make_batch, selection_loss, validation
 
@@ -68,7 +67,8 @@ def test_a_tiny_selector_learns_which_joints_to_keep_and_where_to_move_them() ->
     torch.manual_seed(0)
     model = JointSelector(config)
     assert fit_briefly(model, selection_loss, make_batch([example]), 300, 3e-3) < 0.05
-    chosen = select_joints(Selector(config, arrays(model)), curve, cloud)
+    selector = Selector(config, arrays(model))
+    chosen = move_and_keep(curve, *selector.decide(selector.hidden(*joint_inputs(selector, curve, cloud))), config)
     assert chosen.names == ("root", "spine", "head", "a3")
     assert np.abs(chosen.joints - truth).max() < 0.01
 
@@ -84,7 +84,7 @@ def test_rig_runs_the_shipped_selector_in_numpy_as_torch_runs_it() -> None:
     numpy_model, torch_model = load_selector(selector_path()), load_joint_selector(selector_path())
     cloud, curve, _ = selector_inputs(mesh, numpy_model.config.points)
     inputs = (curve.joints - cloud[:, :3].mean(axis=0), joint_patches(curve.joints, cloud), joint_features(curve, cloud))
-    for ours, theirs in zip(numpy_model.predict(*inputs), predict(torch_model, *inputs)):
+    for ours, theirs in zip(numpy_model.decide(numpy_model.hidden(*inputs)), predict(torch_model, *inputs)):
         np.testing.assert_allclose(ours, theirs, atol=1e-5)
 
 
@@ -135,16 +135,17 @@ def test_export_sets_a_selectors_threshold_and_refuses_it_for_another_kind(tmp_p
 @requires_shared
 @pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
 def test_the_shipped_selector_drops_the_curve_joints_an_artist_would_not_place() -> None:
-    # The pineapple's crown makes the curve skeleton branch again and again: 74 joints where the
-    # artist placed 30, CD-J2J 6.4. The selector keeps and moves 38 of them and scores 4.2; one that
-    # drops the wrong joints, or reads another frame than the curve's, lands above the curve.
+    # The pineapple's crown makes the curve skeleton branch again and again, into far more joints
+    # than the artist placed. A selector that drops the wrong joints, or reads another frame than
+    # the curve's, scores no better than the curve.
     mesh = load_mesh(RIGGED / "quaternius_Pineapple.obj")
     truth, _ = read_rignet(RIGGED / "quaternius_Pineapple_rig.txt")
     selector = load_selector(selector_path())
-    cloud, curve, cube = selector_inputs(mesh, selector.config.points)
-    kept = select_joints(selector, curve, cloud)
-    in_mesh = lambda s: Skeleton(cube.invert(from_paper_frame(s.joints)), s.parents, s.names)
-    score = lambda s: skeleton_metrics(in_mesh(s), truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
+    states = turned_selector_states(mesh, selector, 1)
+    kept = learned_skeleton(selector, at_own_turn(states))  # as rig runs it, but for the root finder
+    _, curve, cube = states
+    curve = Skeleton(cube.invert(from_paper_frame(curve.joints)), curve.parents, curve.names)
+    score = lambda s: skeleton_metrics(s, truth, UnitCube.fit(mesh.vertices))["cd_j2j"]
     assert len(kept) < 0.7 * len(curve)
     assert score(kept) < 0.7 * score(curve)
 

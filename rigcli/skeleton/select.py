@@ -1,11 +1,11 @@
 """Which of the curve skeleton's joints an artist would keep: a small learned selector.
 
 The curve skeleton (geometric.py) finds every limb, but puts a joint wherever a branch bends or
-runs long: about twice as many joints as artists place. Keeping only its joints that lie near an
-artist's joint would score far better (weights/README.md). This model learns that choice: a few
-self-attention layers over the curve skeleton's joints, each described by where it is and by what
-the shape and the curve look like around it, say which joints to keep and how far to move each towards where an artist would put it (curve joints sit on the solid's medial curve, at
-a tip's very end or a junction's centre; artists put them an elbow's width off those).
+runs long: more joints than artists place, and not quite where. This model learns which to keep: a
+few self-attention layers over the curve skeleton's joints, each described by where it is and by
+what the shape and the curve look like around it, say which joints to keep and how far to move
+each towards where an artist would put it (curve joints sit on the solid's medial curve, at a tip's
+very end or a junction's centre; artists put them an elbow's width off those).
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from scipy.spatial import cKDTree
 from rigcli.models import ModelConfig, read_arrays
 from rigcli.numpy_layers import Weights, block, gelu, layer_norm, linear
 from rigcli.rig import Skeleton
-from rigcli.skeleton.postprocess import prune
 
 # Neighbours of a joint among the surface points whose distances say how thick the body is there.
 NEIGHBOURS = (1, 8, 32)
@@ -35,7 +34,7 @@ PATCH = 32
 @dataclass
 class SelectorConfig(ModelConfig):
     """The selector's sizes, and three settings: a curve joint is a target when an artist's joint lies
-    within `reach` (8 of 128 bins), and is moved at most that far along each axis; joints whose
+    within `reach` (a sixteenth of the unit cube), and is moved at most that far along each axis; joints whose
     probability is above `threshold` are kept (the shipped value, so that training validates with
     it; `rig-train export --threshold` sets another, chosen on held-out artist rigs), but for those
     within `spacing` of a likelier kept joint."""
@@ -101,6 +100,21 @@ def keep_mask(probabilities: np.ndarray, joints: np.ndarray, threshold: float, s
     return keep
 
 
+def prune(skeleton: Skeleton, keep: np.ndarray) -> Skeleton:
+    """The skeleton kept to the joints `keep` `(J,)` marks and its root; a dropped joint's children
+    hang from its nearest kept ancestor."""
+    keep = np.array(keep, bool)
+    keep[skeleton.root] = True
+    index = np.cumsum(keep) - 1
+    parents = []
+    for joint in np.flatnonzero(keep):
+        parent = skeleton.parents[joint]
+        while parent >= 0 and not keep[parent]:
+            parent = skeleton.parents[parent]
+        parents.append(index[parent] if parent >= 0 else -1)
+    return Skeleton(skeleton.joints[keep], np.array(parents), tuple(np.array(skeleton.names)[keep]))
+
+
 def move_and_keep(curve: Skeleton, probabilities: np.ndarray, moves: np.ndarray, config: SelectorConfig) -> Skeleton:
     """The curve skeleton, each joint moved, kept to the joints `keep_mask` marks at the `config`'s
     threshold and spacing, and its root."""
@@ -123,12 +137,6 @@ def turned_inputs(positions: np.ndarray, patches: np.ndarray, features: np.ndarr
     return positions @ turn.T, turned, features
 
 
-def select_joints(model: Selector, curve: Skeleton, cloud: np.ndarray, seed: int = 0) -> Skeleton:
-    """The curve skeleton as the model keeps and moves it."""
-    probabilities, moves = model.predict(*joint_inputs(model, curve, cloud, seed))
-    return move_and_keep(curve, probabilities, moves, model.config)
-
-
 class Selector:
     """The trained selector as `rig` runs it: `JointSelector`'s forward pass (selector_net.py) in
     numpy over its weights, so that rigging never imports torch."""
@@ -137,14 +145,10 @@ class Selector:
         self.config, self.weights = config, weights
         self.frequencies = np.pi * 2.0 ** np.arange(config.frequencies)
 
-    def predict(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it, from
-        the joints' positions about the cloud's centroid, `joint_patches` and `joint_features`."""
-        return self.decide(self.hidden(positions, patches, features))
-
     def hidden(self, positions: np.ndarray, patches: np.ndarray, features: np.ndarray) -> np.ndarray:
         """`(J,width)` each joint's last hidden state, normed as the head reads it (the root finder
-        reads it too, root.py); of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
+        reads it too, root.py), from the joints' positions about the cloud's centroid,
+        `joint_patches` and `joint_features`; of several curves' inputs `(C,J,.)` at once, `(C,J,width)`."""
         shape = positions.shape[:-1]
         # The curves' joints end to end: one matrix product per layer for them all.
         positions, patches, features = (a.reshape(-1, a.shape[-1]) for a in (positions, patches, features))
@@ -159,7 +163,8 @@ class Selector:
         return layer_norm(self.weights, "head.0", x).reshape(*shape, -1)
 
     def decide(self, hidden: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`predict`'s keep probabilities and moves from the joints' `hidden` states."""
+        """`(J,)` how likely each joint of one curve is to be kept, and `(J,3)` how far to move it,
+        from the joints' `hidden` states."""
         out = linear(self.weights, "head.1", hidden).astype(np.float64)
         return 1 / (1 + np.exp(-out[:, 0])), self.config.reach * np.tanh(out[:, 1:])
 
