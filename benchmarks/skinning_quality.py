@@ -1,7 +1,8 @@
 """Skinning quality and time of rigcli's bone heat prior, its learned refinement and Blender's bone heat.
 
     python benchmarks/skinning_quality.py [--data ../shared/data/rigged] [--every 1] [--refiner PATH]
-                                          [--bpy-python PYTHON] [--bone-heat-scale 1] [--json out.json]
+                                          [--max-influences 4] [--bpy-python PYTHON] [--bone-heat-scale 1]
+                                          [--json out.json]
 
 For every NAME.obj + NAME_rig.txt in the folder (or every `--every`th by sorted name: `--every 14` on
 ../shared/data/train is the held-out check, rigs no constant was chosen on), each method's weights on the ground-truth skeleton are
@@ -9,6 +10,7 @@ scored against the artist's (precision/recall of influences > 1e-4, average L1 p
 error over 10 random poses in the unit cube): rigcli's bone heat prior (rigcli.skinning.heat), the
 refiner's correction of it (rigcli.skinning.refine; the shipped one, or `--refiner` a checkpoint; 'none'
 skips it) and Blender's Automatic Weights (bone heat, see bone_heat.py; its time is Blender's parenting alone).
+rigcli's weights are scored as `rig` writes them: each vertex's `--max-influences` strongest, renormalized.
 Every method runs in this one process. The summary gives ratios to the prior and on how many models each
 method beats it, over all models and over one-part and multi-part meshes apart.
 """
@@ -33,7 +35,7 @@ from rigcli.models import refiner_path
 from rigcli.skinning.heat import skinning_prior
 from rigcli.skinning.refine import load_refiner
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.rig import Mesh, Skeleton
+from rigcli.rig import Mesh, Skeleton, top_k_weights
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -58,13 +60,22 @@ def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
     return method
 
 
-def methods(python: str | None, scale: float, refiner: Path | None) -> dict[str, Method]:
-    """The prior always; the refiner given its checkpoint; Blender's bone heat given a bpy Python
-    (Blender seeing the mesh times `scale`)."""
-    chosen = {"prior": timed(lambda mesh, skeleton: skinning_prior(mesh.vertices, mesh.faces, skeleton))}
+def written(weights: np.ndarray, influences: int) -> np.ndarray:
+    """`weights` `(V,J)` as `rig` writes them: each vertex's `influences` strongest, renormalized."""
+    index, top = top_k_weights(weights, influences)
+    kept = np.zeros(weights.shape)
+    np.put_along_axis(kept, index, top, axis=1)
+    return kept
+
+
+def methods(python: str | None, scale: float, refiner: Path | None, influences: int) -> dict[str, Method]:
+    """The prior always; the refiner given its checkpoint, both cut to `influences` a vertex; Blender's
+    bone heat given a bpy Python (Blender seeing the mesh times `scale`)."""
+    chosen = {"prior": timed(lambda mesh, skeleton: written(
+        skinning_prior(mesh.vertices, mesh.faces, skeleton), influences))}
     if refiner is not None:
         model = load_refiner(refiner)
-        chosen["refined"] = timed(lambda mesh, skeleton: model(mesh.vertices, mesh.faces, skeleton))
+        chosen["refined"] = timed(lambda mesh, skeleton: written(model(mesh.vertices, mesh.faces, skeleton), influences))
     if python is not None:
         def blender(mesh: Mesh, skeleton: Skeleton) -> tuple[np.ndarray, float]:
             result = bone_heat(mesh.vertices, mesh.faces, skeleton, python, scale)
@@ -102,10 +113,12 @@ def main() -> None:
     parser.add_argument("--every", type=int, default=1, help="only every Nth model by sorted name")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--refiner", default=str(refiner_path()), help="the refiner's checkpoint; 'none' skips it")
+    parser.add_argument("--max-influences", type=int, default=4,
+                        help="influences a vertex keeps, as `rig --max-influences` (a large one scores them all)")
     add_bone_heat_options(parser)
     args = parser.parse_args()
     refiner = None if args.refiner == "none" or not Path(args.refiner).is_file() else Path(args.refiner)
-    chosen = methods(bpy_python(args.bpy_python), args.bone_heat_scale, refiner)
+    chosen = methods(bpy_python(args.bpy_python), args.bone_heat_scale, refiner, args.max_influences)
 
     names = sorted(p.name[: -len("_rig.txt")] for p in args.data.glob("*_rig.txt"))[:: args.every]
     evaluate(args.data, names[0], chosen)  # first calls pay for lazy initialization (scipy, open3d): not timed
