@@ -3,6 +3,8 @@ second pass reads how the first weighted each part."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -15,7 +17,7 @@ from rigcli.skinning.heat import bones, heat_weights, skinning_prior, welded_sur
 from rigcli.skinning.refine import (CANDIDATES, FLOOR, Refiner, RefinerConfig, candidate_features, candidate_shares,
                                    context_features, load_refiner, on_bones)
 from rigcli.skinning.refiner_net import RefinerNet
-from rigcli.rig import Skeleton
+from rigcli.rig import Skeleton, top_k_weights
 from test_skinning_prior import box, two_fingers
 
 
@@ -107,6 +109,23 @@ def test_the_shipped_refiner_weights_a_rigged_model_closer_to_the_artist_than_th
     assert ((refined > 0).sum(axis=1) <= CANDIDATES).all()
     l1 = [np.abs(w - truth.toarray()).sum(axis=1).mean() for w in (refined, prior)]
     assert l1[0] < l1[1]
+
+
+@requires_shared
+@pytest.mark.slow
+def test_the_skinning_benchmark_scores_the_refined_weights_as_rig_writes_them(monkeypatch) -> None:
+    if not refiner_path().is_file():
+        pytest.skip("no refiner is shipped")
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from skinning_quality import methods
+
+    mesh = load_mesh(RIGGED / "quaternius_Dolphin.obj")
+    skeleton, _ = read_rignet(RIGGED / "quaternius_Dolphin_rig.txt", len(mesh.vertices))
+    scored, _ = methods(None, 1.0, refiner_path(), 4)["refined"](mesh, skeleton)
+    index, top = top_k_weights(load_refiner(refiner_path())(mesh.vertices, mesh.faces, skeleton), 4)
+    written = np.zeros(scored.shape)
+    np.put_along_axis(written, index, top, axis=1)
+    assert ((scored > 0).sum(axis=1) <= 4).all() and np.allclose(scored, written)
 
 
 def test_the_training_poses_move_weighted_vertices_as_the_deformation_benchmark_does() -> None:
