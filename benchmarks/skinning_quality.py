@@ -29,13 +29,14 @@ from rich.table import Table
 
 from bone_heat_runner import add_bone_heat_options, bone_heat, bpy_python
 from rigcli.eval.skinning import Weights, deformation_error, skinning_metrics
+from rigcli.export.formats import strongest
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import refiner_path
 from rigcli.skinning.heat import skinning_prior
 from rigcli.skinning.refine import load_refiner
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.rig import Mesh, Skeleton, top_k_weights
+from rigcli.rig import Mesh, Skeleton
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 
@@ -62,10 +63,7 @@ def timed(weights_of: Callable[[Mesh, Skeleton], np.ndarray]) -> Method:
 
 def written(weights: np.ndarray, influences: int) -> np.ndarray:
     """`weights` `(V,J)` as `rig` writes them: each vertex's `influences` strongest, renormalized."""
-    index, top = top_k_weights(weights, influences)
-    kept = np.zeros(weights.shape)
-    np.put_along_axis(kept, index, top, axis=1)
-    return kept
+    return strongest(weights, influences).toarray()
 
 
 def methods(python: str | None, scale: float, refiner: Path | None, influences: int) -> dict[str, Method]:
