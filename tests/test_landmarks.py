@@ -34,7 +34,7 @@ from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
                                       mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import (FINGERS, ROLES, centred_in_limbs, finger_chains, finger_names, mixamo_skeleton,
+from rigcli.skeleton.template import (CROSSING, FINGERS, ROLES, centred_in_limbs, finger_chains, finger_names, mixamo_skeleton,
                                      with_extra_parts)
 from rigcli.skeleton.train_landmarks import (LandmarkHead, landmark_distances, landmark_joints, make_batch,
                                            shape_landmark_joints)
@@ -174,11 +174,12 @@ def test_an_elbow_off_its_arms_axis_moves_across_the_arm_onto_it_and_one_beside_
     for role, at in (("LeftArm", [0.2, 1.0, 0.0]), ("LeftForeArm", [0.5, 1.03, 0.02]), ("LeftHand", [0.8, 1.0, 0.0]),
                      ("RightArm", [3.0, 1.0, 0.0]), ("RightForeArm", [3.3, 1.03, 0.02]), ("RightHand", [3.6, 1.0, 0.0])):
         landmarks[LANDMARKS.index(role)] = at
-    centred = centred_in_limbs(landmarks, mesh)
+    centred = centred_in_limbs(landmarks, mesh, CROSSING * np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     np.testing.assert_allclose(centred[LANDMARKS.index("LeftForeArm")], [0.5, 1.0, 0.0], atol=2e-3)
     np.testing.assert_allclose(centred[LANDMARKS.index("LeftHand")], [0.8, 1.0, 0.0], atol=2e-3)
     right = [LANDMARKS.index(role) for role in ("RightArm", "RightForeArm", "RightHand")]
     np.testing.assert_array_equal(centred[right], landmarks[right])
+
 
 def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:
     landmarks = {"Hips": [0, 1.0, 0], "Spine2": [0, 1.4, 0], "Neck": [0, 1.5, 0], "Head": [0, 1.6, 0]}

@@ -64,12 +64,11 @@ def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> S
     return Skeleton(np.array([at[role] for role in ROLES]), parents, tuple(PREFIX + role for role in ROLES))
 
 
-def centred_in_limbs(landmarks: np.ndarray, mesh: Mesh) -> np.ndarray:
+def centred_in_limbs(landmarks: np.ndarray, mesh: Mesh, reach: float) -> np.ndarray:
     """`landmarks` `(L,3)` (`LANDMARKS`, sided) with each elbow, wrist, knee and ankle moved, in the
-    plane across its limb there, to the middle of the mesh's cross-section within `CROSSING` of it
+    plane across its limb there, to the middle of the mesh's cross-section within `reach` of it
     (its edges' midpoints weighted by their lengths); one whose plane meets no surface near stays."""
     surface = mesh.to_trimesh()
-    reach = CROSSING * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     at = {role: i for i, role in enumerate(LANDMARKS)}
     centred = landmarks.copy()
     for side in SIDES:
@@ -243,9 +242,9 @@ def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
     with the fingers its hands have apart and the parts of the selector's skeleton (read at the
     mesh's own turn) it does not reach."""
     hidden, curve, cube = states
+    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     landmarks = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
-    landmarks = mirrored_pairs(centred_in_limbs(landmarks, mesh))
+    landmarks = mirrored_pairs(centred_in_limbs(landmarks, mesh, CROSSING * diagonal))
     template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
     generated = learned_skeleton(selector, at_own_turn(states))
-    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
