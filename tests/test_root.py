@@ -14,12 +14,18 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import root_path
 from rigcli.pipeline import Rigger
+from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample
-from rigcli.skeleton.root import RootConfig, RootFinder, rooted
+from rigcli.skeleton.frames import to_paper_frame
+from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
+from rigcli.skeleton.root import RootConfig, RootFinder, joint_structure, rooted
 from rigcli.skeleton.select import Selector, SelectorConfig
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import RootHead, make_batch, root_loss
+from rigcli.skeleton.train_root import RootHead, make_batch, root_loss, with_structure
+
+# joint_structure's columns: whether two legs hang from a joint, whether it is the lowest such, its way to the highest joint.
+HIPS, LOWEST_HIPS, TO_TOP = 10, 11, 0
 
 
 def spine() -> Skeleton:
@@ -48,16 +54,32 @@ def test_a_root_beyond_the_skeleton_hangs_from_the_nearest_end() -> None:
     assert len(skeleton.bones) == 4
 
 
+def biped() -> Skeleton:
+    """Z up: a head above a chest, arms from the chest, a spine down to the pelvis, two legs to the ground."""
+    joints = np.array([[0, 0, 1.8], [0, 0, 1.4], [0.5, 0, 1.4], [-0.5, 0, 1.4], [0, 0, 1.0],
+                       [0.2, 0, 0.5], [0.2, 0, 0.0], [-0.2, 0, 0.5], [-0.2, 0, 0.0]])
+    return Skeleton(joints, np.array([-1, 0, 1, 1, 1, 4, 5, 4, 7]), tuple("head chest hand.L hand.R pelvis knee.L foot.L knee.R foot.R".split()))
+
+
+def test_the_legs_hang_from_a_bipeds_pelvis_alone() -> None:
+    structure = joint_structure(biped().joints, biped().bones)
+    assert np.flatnonzero(structure[:, HIPS]).tolist() == [4] and np.flatnonzero(structure[:, LOWEST_HIPS]).tolist() == [4]
+    assert structure[:, TO_TOP].argmax() in (6, 8)  # the feet are farthest from the head
+    assert np.allclose(joint_structure(biped().joints @ np.diag([2.0, -1, 1]), biped().bones)[:, HIPS], structure[:, HIPS])
+
+
 def test_rig_runs_the_root_head_in_numpy_as_torch_runs_it() -> None:
     config = RootConfig(width=32, hidden=16)
     torch.manual_seed(0)
     head = RootHead(config).eval()
-    hidden, joints = np.random.default_rng(0).normal(size=(2, 9, 32)).astype(np.float32), np.random.default_rng(1).normal(size=(9, 3))
-    mask = torch.ones(1, 9, dtype=torch.bool)
+    curve = biped()
+    hidden = np.random.default_rng(0).normal(size=(len(curve), 32)).astype(np.float32)
+    inputs = np.concatenate([hidden, joint_structure(curve.joints, curve.bones)], axis=1)
+    mask = torch.ones(1, len(curve), dtype=torch.bool)
     with torch.no_grad():
-        theirs = head(torch.as_tensor(hidden[0])[None], torch.as_tensor(joints, dtype=torch.float32)[None], mask)[0]
+        theirs = head(torch.as_tensor(inputs)[None], torch.as_tensor(curve.joints, dtype=torch.float32)[None], mask)[0]
     weights = {name: tensor.numpy() for name, tensor in head.state_dict().items()}
-    np.testing.assert_allclose(RootFinder(config, weights).position(hidden[0], joints), theirs.numpy(), atol=1e-5)
+    np.testing.assert_allclose(RootFinder(config, weights).position(hidden, curve), theirs.numpy(), atol=1e-5)
 
 
 @pytest.mark.slow
@@ -67,9 +89,34 @@ def test_a_tiny_root_head_learns_to_put_the_root_below_the_joint_its_states_mark
     hidden[:, 2, 0] = 1.0  # the pelvis, say
     artist = joints[:, [2]] - [0, 0, 0.1]  # one joint, the root
     example = RigExample(hidden, joints, artist, np.array([-1]), ("pelvis",), 0, 1.0, "marked")
+    example = with_structure(example, np.array([[0, 1], [1, 2], [2, 3], [3, 4], [4, 5]]))
     torch.manual_seed(0)
     head = RootHead(RootConfig(width=16, hidden=16))
     assert fit_briefly(head, root_loss, make_batch([example]), 300, 1e-2) < 0.02
+
+
+def curve_and_root(name: str) -> tuple[Skeleton, np.ndarray, float]:
+    """The curve skeleton of a `data/rigged` model (z up, as the root finder reads it), its animator's root there, and its diagonal."""
+    mesh = load_mesh(RIGGED / f"{name}.obj")
+    truth, weights = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
+    prepared = Prepared(mesh)
+    curve = geometric_skeleton(prepared.mesh.vertices, prepared.mesh.faces, solid=prepared.solid(RESOLUTION))
+    root = truth.joints[animator_root(truth, weights, mesh.vertices)]
+    diagonal = np.linalg.norm(mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0))
+    return Skeleton(to_paper_frame(curve.joints), curve.parents, curve.names), to_paper_frame(root), diagonal
+
+
+@requires_shared
+def test_a_bipeds_legs_hang_from_its_pelvis_and_a_cows_hips_lie_far_from_its_head() -> None:
+    curve, root, diagonal = curve_and_root("khronos_CesiumMan")
+    structure = joint_structure(curve.joints, curve.bones)
+    assert np.linalg.norm(curve.joints[structure[:, LOWEST_HIPS] == 1] - root) < 0.05 * diagonal
+    curve, root, diagonal = curve_and_root("quaternius_Cow")
+    structure = joint_structure(curve.joints, curve.bones)
+    hips = np.flatnonzero(structure[:, HIPS])
+    assert len(hips) == 2  # the front legs' and the hind legs'
+    rear = hips[structure[hips, TO_TOP].argmax()]
+    assert np.linalg.norm(curve.joints[rear] - root) < 0.05 * diagonal
 
 
 @pytest.mark.skipif(not root_path().is_file(), reason="no root finder is installed")

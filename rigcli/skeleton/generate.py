@@ -48,7 +48,7 @@ def learned_skeleton(
     hidden, curve, cube = states
     selected = move_and_keep(curve, *selector.decide(hidden), selector.config)
     if root_finder is not None:
-        selected = rooted(selected, root_finder.position(hidden, curve.joints), root_finder.config.snap)
+        selected = rooted(selected, root_finder.position(hidden, curve), root_finder.config.snap)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
 
 

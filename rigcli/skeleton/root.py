@@ -4,8 +4,10 @@ The curve skeleton's junction nearest the solid's centre is often the chest or a
 bodies no curve joint, nor bone, passes near the pelvis at all, so no rule that picks a curve joint
 will do. A small learned head over the joint selector's last hidden states (select.py) says where
 the root is: a softmax over the curve joints whose weighted mean, plus a short offset read from
-the joints it weighs, is the root, so that it reaches roots off the curve too. The selected
-skeleton is then rooted there: at its joint there, or at a new joint where none is close.
+the joints it weighs, is the root, so that it reaches roots off the curve too. The states do not
+say well where the legs meet, so each joint's place in the curve's tree (`joint_structure`) is
+appended to them. The selected skeleton is then rooted there: at its joint there, or at a new
+joint where none is close.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
+from scipy.sparse.csgraph import dijkstra
 
 from rigcli.geometry import nearest_segments
 from rigcli.models import ModelConfig, read_arrays
@@ -39,16 +43,71 @@ class RootConfig(PointingConfig):
     snap: float = 0.03
 
 
+# A tip this low (a share of the curve's height) is a foot; a branch no higher than its junction by
+# this share hangs from it.
+FOOT, HANG = 0.1, 0.05
+STRUCTURE = 16  # `joint_structure`'s features
+
+
+def joint_structure(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
+    """`(J,STRUCTURE)` where each joint `(J,3)` of a curve skeleton of `bones` `(B,2)` (z up) sits
+    in its tree, where an animator's root is the pelvis: the junction of the legs (a tip near the
+    ground is a foot, a branch below a joint ending in one a leg). Lengths along the tree are shares
+    of its longest path, heights of the curve's height. Per joint: its way to the highest joint and
+    mean way to the feet; its degree (one-hot: none, 1, 2, more); its height, as a share and
+    unscaled; the legs that hang from it / 2 and the feet it reaches never climbing / 4; whether two
+    legs hang from it, and whether it is the lowest such; its place along the longest path (0 at an
+    end, 1 in the middle); its farthest way to a joint; its way to a joint two legs hang from; the
+    curve's feet / 4."""
+    count = len(joints)
+    height = joints[:, 2] - joints[:, 2].min()
+    up = height / max(height.max(), 1e-6)
+    degree = np.bincount(bones.ravel(), minlength=count)
+    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1) + 1e-9
+    ends, others = np.concatenate([bones[:, 0], bones[:, 1]]), np.concatenate([bones[:, 1], bones[:, 0]])
+    along, before = dijkstra(scipy.sparse.csr_matrix((np.tile(lengths, 2), (ends, others)), (count, count)),
+                             directed=False, return_predecessors=True)
+    along[~np.isfinite(along)] = 0
+    # Per pair (j, k): the first joint after j on the way to k, and the highest joint on that way.
+    hops = dijkstra(scipy.sparse.csr_matrix((np.ones(len(ends)), (ends, others)), (count, count)), directed=False)
+    first, highest = np.full((count, count), -1), np.where(np.eye(count, dtype=bool), up[:, None], 0.0)
+    for step in range(1, int(hops[np.isfinite(hops)].max()) + 1):
+        source, target = np.nonzero(hops == step)
+        previous = before[source, target]
+        first[source, target] = target if step == 1 else first[source, previous]
+        highest[source, target] = np.maximum(highest[source, previous], up[target])
+    feet = (degree == 1) & (up < FOOT)
+    climbless = (highest[:, feet] <= up[:, None] + HANG).sum(axis=1)
+    branch = first[ends] == others[:, None]  # (2B,J): the joints beyond each bone from each end
+    hanging = (np.where(branch, up, -np.inf).max(axis=1) <= up[ends] + HANG) & (branch & feet).any(axis=1)
+    legs = np.bincount(ends, weights=hanging, minlength=count)
+    longest = max(along.max(), 1e-6)
+    start = along.max(axis=1).argmax()
+    end = along[start].argmax()
+    middle = 2 * np.minimum(along[start], along[end]) / np.maximum(along[start] + along[end], 1e-6)
+    hips = legs >= 2
+    to_hips = along[:, hips].min(axis=1) / longest if hips.any() else np.ones(count)
+    lowest_hips = np.zeros(count)
+    if hips.any():
+        lowest_hips[np.flatnonzero(hips)[up[hips].argmin()]] = 1
+    to_feet = along[:, feet].mean(axis=1) / longest if feet.any() else np.ones(count)
+    return np.column_stack([
+        along[:, up.argmax()] / longest, to_feet, np.eye(4)[np.minimum(degree, 3)], up, height, legs / 2,
+        climbless / 4, hips, lowest_hips, middle, along.max(axis=1) / longest, to_hips, np.full(count, feet.sum() / 4),
+    ]).astype(np.float32)
+
+
 class RootFinder:
     """The trained root finder as `rig` runs it: `RootHead`'s forward pass (train_root.py) in numpy."""
 
     def __init__(self, config: RootConfig, weights: Weights) -> None:
         self.config, self.weights = config, weights
 
-    def position(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """`(3,)` the root of one curve skeleton, from its joints' selector states `hidden`
-        `(J,width)` and its joints `(J,3)`, in their frame."""
-        return pointed(self.weights, hidden, joints, self.config.offset)[0]
+    def position(self, hidden: np.ndarray, curve: Skeleton) -> np.ndarray:
+        """`(3,)` the root of one curve skeleton `curve` (in the paper's frame), from its joints'
+        selector states `hidden` `(J,width)`, in its frame."""
+        inputs = np.concatenate([hidden, joint_structure(curve.joints, curve.bones)], axis=1)
+        return pointed(self.weights, inputs, curve.joints, self.config.offset)[0]
 
 
 def pointed(weights: Weights, hidden: np.ndarray, joints: np.ndarray, reach: float) -> np.ndarray:

@@ -1,13 +1,15 @@
 """Training the root finder (root.py) on the artist rigs of a folder (OBJ + RigNet `_rig.txt`).
 
-Each rig is a `RigExample` (examples.py), cached in the run folder; its target is the artist's joint
-an animator moves the body by (`animator_root`). The loss is the distance from the predicted root to
+Each rig is a `RigExample` (examples.py), cached in the run folder, its states read with its curve
+skeleton's `joint_structure` (its bones, cached beside it); its target is the artist's joint an
+animator moves the body by (`animator_root`). The loss is the distance from the predicted root to
 that joint as a share of the mesh's bounding-box diagonal, plus a soft count of the roots beyond
 5% of it, the measure the root is scored by.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -16,8 +18,11 @@ import torch
 import torch.nn as nn
 
 from rigcli.errors import RigcliError
+from rigcli.io.mesh import load_mesh
+from rigcli.preprocess.prepared import Prepared
 from rigcli.skeleton.examples import TURNS, RigExample, held_out_split, load_rig_examples
-from rigcli.skeleton.root import PointingConfig, RootConfig
+from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
+from rigcli.skeleton.root import STRUCTURE, PointingConfig, RootConfig, joint_structure
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
 from rigcli.training import TrainConfig, train
@@ -33,13 +38,15 @@ SOFTNESS, MISSES = 0.01, 0.5
 class PointingHead(nn.Module):
     """`count` points over each curve skeleton (root.py `pointed`, which `rig` runs): for each, a
     softmax over the joints scored from their selector states, whose weighted mean, plus an offset
-    of at most `config.offset` per axis read from the weighted mean state alone, is the point."""
+    of at most `config.offset` per axis read from the weighted mean state alone, is the point. Each
+    state may carry `features` more values (the root finder's `joint_structure`)."""
 
-    def __init__(self, config: PointingConfig, count: int) -> None:
+    def __init__(self, config: PointingConfig, count: int, features: int = 0) -> None:
         super().__init__()
         self.config, self.count = config, count
-        self.score = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, count))
-        self.offset = nn.Sequential(nn.Linear(config.width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3 * count))
+        width = config.width + features
+        self.score = nn.Sequential(nn.Linear(width, config.hidden), nn.GELU(), nn.Linear(config.hidden, count))
+        self.offset = nn.Sequential(nn.Linear(width, config.hidden), nn.GELU(), nn.Linear(config.hidden, 3 * count))
 
     def points(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """`(B,count,3)` from `hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
@@ -53,14 +60,37 @@ class PointingHead(nn.Module):
 
 
 class RootHead(PointingHead):
-    """The root `(B,3)` of each curve skeleton from its joints' selector states and positions."""
+    """The root `(B,3)` of each curve skeleton from its joints' selector states with their
+    `joint_structure` (`with_structure`), and their positions."""
 
     def __init__(self, config: RootConfig) -> None:
-        super().__init__(config, 1)
+        super().__init__(config, 1, STRUCTURE)
 
     def forward(self, hidden: torch.Tensor, joints: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """`hidden` `(B,J,width)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
+        """`hidden` `(B,J,width+STRUCTURE)`, `joints` `(B,J,3)`, `mask` `(B,J)` False for padding."""
         return self.points(hidden, joints, mask)[:, 0]
+
+
+def with_structure(example: RigExample, bones: np.ndarray) -> RigExample:
+    """`example` whose states carry its curve joints' `joint_structure`, the curve's `bones` `(B,2)`
+    (the same at every turn about the vertical)."""
+    structure = joint_structure(example.joints[0], bones)
+    hidden = np.concatenate([example.hidden, np.broadcast_to(structure, (len(example.hidden), *structure.shape))], axis=-1)
+    return dataclasses.replace(example, hidden=hidden.astype(np.float32))
+
+
+def curve_bones(folder: Path, names: list[str], cache: Path) -> dict[str, np.ndarray]:
+    """The bones `(B,2)` of each rig's curve skeleton, the one its example's joints are of
+    (examples.py), read from `cache` or made and added there."""
+    bones = torch.load(cache, weights_only=False) if cache.exists() else {}
+    missing = [name for name in names if name not in bones]
+    for name in missing:
+        prepared = Prepared(load_mesh(folder / f"{name}.obj"))
+        mesh = prepared.mesh
+        bones[name] = geometric_skeleton(mesh.vertices, mesh.faces, solid=prepared.solid(RESOLUTION)).bones
+    if missing:
+        torch.save(bones, cache)
+    return bones
 
 
 def make_batch(examples: list[RigExample]):
@@ -109,6 +139,8 @@ def train_root(folder: Path, selector: Selector, out: Path, model_config: RootCo
     `validation_percent` held out as the selector's were; returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
+    bones = curve_bones(folder, [e.name for e in examples], out / "bones.pt")
+    examples = [with_structure(e, bones[e.name]) for e in examples]
     training, held_out = held_out_split(examples, validation_percent)
     if not training:
         raise RigcliError(f"no usable artist rigs under {folder}")
