@@ -40,6 +40,7 @@ class PointingConfig(ModelConfig):
 class RootConfig(PointingConfig):
     """The root finder's: a joint within `snap` of the root is the root, no new joint beside it."""
 
+    hidden: int = 128
     snap: float = 0.03
 
 
