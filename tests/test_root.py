@@ -12,17 +12,17 @@ from conftest import RIGGED, fit_briefly, requires_shared
 from rigcli.eval.skeleton import animator_root, root_distance
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import root_path
+from rigcli.models import root_path, selector_path
 from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Skeleton
-from rigcli.skeleton.examples import TURNS, RigExample
+from rigcli.skeleton.examples import TURNS, RigExample, rig_example
 from rigcli.skeleton.frames import to_paper_frame
 from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 from rigcli.skeleton.root import RootConfig, RootFinder, joint_structure, rooted
-from rigcli.skeleton.select import Selector, SelectorConfig
+from rigcli.skeleton.select import Selector, SelectorConfig, load_selector
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import RootHead, make_batch, root_loss, with_structure
+from rigcli.skeleton.train_root import RootHead, curve_bones, make_batch, root_loss, with_structure
 
 # joint_structure's columns: whether two legs hang from a joint, whether it is the lowest such, its way to the highest joint.
 HIPS, LOWEST_HIPS, TO_TOP = 10, 11, 0
@@ -58,7 +58,8 @@ def biped() -> Skeleton:
     """Z up: a head above a chest, arms from the chest, a spine down to the pelvis, two legs to the ground."""
     joints = np.array([[0, 0, 1.8], [0, 0, 1.4], [0.5, 0, 1.4], [-0.5, 0, 1.4], [0, 0, 1.0],
                        [0.2, 0, 0.5], [0.2, 0, 0.0], [-0.2, 0, 0.5], [-0.2, 0, 0.0]])
-    return Skeleton(joints, np.array([-1, 0, 1, 1, 1, 4, 5, 4, 7]), tuple("head chest hand.L hand.R pelvis knee.L foot.L knee.R foot.R".split()))
+    names = tuple("head chest hand.L hand.R pelvis knee.L foot.L knee.R foot.R".split())
+    return Skeleton(joints, np.array([-1, 0, 1, 1, 1, 4, 5, 4, 7]), names)
 
 
 def test_the_legs_hang_from_a_bipeds_pelvis_alone() -> None:
@@ -150,3 +151,17 @@ def test_the_shipped_root_finder_roots_a_biped_at_the_pelvis_and_a_dolphin_in_it
     skeleton = rigger.skeleton(mesh)
     assert skeleton.root == 0  # hier: the root first
     assert root_distance(skeleton, truth, animator_root(truth, weights, mesh.vertices), mesh.vertices) < 0.05
+
+
+@pytest.mark.slow
+@requires_shared
+@pytest.mark.skipif(not selector_path().is_file(), reason="no joint selector is installed")
+def test_training_reads_each_examples_own_curve_and_remakes_a_stale_cached_one(tmp_path) -> None:
+    example = rig_example(load_selector(selector_path()), RIGGED, "khronos_RiggedSimple")
+    torch.save({example.name: np.array([[0, 1]])}, tmp_path / "bones.pt")  # of another curve
+    bones = curve_bones(RIGGED, [example], tmp_path / "bones.pt")[example.name]
+    curve, _, _ = curve_and_root("khronos_RiggedSimple")
+    assert np.array_equal(bones, curve.bones) and len(bones) == example.joints.shape[1] - 1
+    assert np.array_equal(torch.load(tmp_path / "bones.pt", weights_only=False)[example.name], bones)
+    structured = with_structure(example, bones)
+    assert structured.hidden.shape == (TURNS, len(curve), example.hidden.shape[-1] + joint_structure(curve.joints, bones).shape[1])

@@ -79,11 +79,11 @@ def with_structure(example: RigExample, bones: np.ndarray) -> RigExample:
     return dataclasses.replace(example, hidden=hidden.astype(np.float32))
 
 
-def curve_bones(folder: Path, names: list[str], cache: Path) -> dict[str, np.ndarray]:
-    """The bones `(B,2)` of each rig's curve skeleton, the one its example's joints are of
-    (examples.py), read from `cache` or made and added there."""
+def curve_bones(folder: Path, examples: list[RigExample], cache: Path) -> dict[str, np.ndarray]:
+    """The bones `(B,2)` of each example's curve skeleton (its joints', examples.py), read from
+    `cache` or made and added there; cached bones of another joint count are made again."""
     bones = torch.load(cache, weights_only=False) if cache.exists() else {}
-    missing = [name for name in names if name not in bones]
+    missing = [e.name for e in examples if len(bones.get(e.name, ())) != e.joints.shape[1] - 1]
     for name in missing:
         prepared = Prepared(load_mesh(folder / f"{name}.obj"))
         mesh = prepared.mesh
@@ -139,7 +139,7 @@ def train_root(folder: Path, selector: Selector, out: Path, model_config: RootCo
     `validation_percent` held out as the selector's were; returns the last checkpoint."""
     out.mkdir(parents=True, exist_ok=True)
     examples = load_rig_examples(selector, folder, exclude, out / "examples.pt")
-    bones = curve_bones(folder, [e.name for e in examples], out / "bones.pt")
+    bones = curve_bones(folder, examples, out / "bones.pt")
     examples = [with_structure(e, bones[e.name]) for e in examples]
     training, held_out = held_out_split(examples, validation_percent)
     if not training:
