@@ -64,7 +64,7 @@ def joint_structure(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
     height = joints[:, 2] - joints[:, 2].min()
     up = height / max(height.max(), 1e-6)
     degree = np.bincount(bones.ravel(), minlength=count)
-    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1) + 1e-9
+    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1) + 1e-9  # a sparse graph drops zero lengths
     ends, others = np.concatenate([bones[:, 0], bones[:, 1]]), np.concatenate([bones[:, 1], bones[:, 0]])
     along, before = dijkstra(scipy.sparse.csr_matrix((np.tile(lengths, 2), (ends, others)), (count, count)),
                              directed=False, return_predecessors=True)
