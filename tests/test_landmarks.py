@@ -13,14 +13,13 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
-import trimesh
 from click.testing import CliRunner
 
 from conftest import RIGGED, SHARED, TRAIN, requires_shared
 from test_motion import HUMANOIDS, assert_walks_sanely
 from rigcli.cli.train import command as train_command
 from rigcli.data.synth.body import Box, Capsule, body_mesh
-from rigcli.data.synth.draft import VOXELS_ACROSS, Draft
+from rigcli.data.synth.draft import VOXELS_ACROSS, Draft, finish
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import RigcliError
 from rigcli.io.mesh import load_mesh
@@ -30,13 +29,14 @@ from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample
-from rigcli.skeleton.frames import vertical_turns
+from rigcli.skeleton.frames import from_paper_frame, vertical_turns
 from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
                                       mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.template import (CROSSING, FINGERS, ROLES, centred_in_limbs, finger_chains, finger_names, mixamo_skeleton,
-                                     with_extra_parts)
-from rigcli.skeleton.train_landmarks import (LandmarkHead, landmark_distances, landmark_joints, make_batch,
+from rigcli.skeleton.landmark_surface import MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes, surface_points
+from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
+from rigcli.skeleton.train_landmark_surface import SurfaceHead, body_of, make_batch as make_surface_batch
+from rigcli.skeleton.train_landmarks import (SWAPPED, LandmarkHead, landmark_distances, landmark_joints, make_batch,
                                            shape_landmark_joints)
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
@@ -165,20 +165,101 @@ def test_a_humanoid_whose_names_do_not_map_has_the_same_landmarks_from_its_shape
     assert shape_landmark_joints(chain, np.array([-1, 0, 1, 2, 3])) is None
 
 
-def test_an_elbow_off_its_arms_axis_moves_across_the_arm_onto_it_and_one_beside_no_surface_stays() -> None:
-    arm = trimesh.creation.cylinder(radius=0.05, segment=[[0.1, 1.0, 0.0], [0.9, 1.0, 0.0]], sections=32)
-    body = trimesh.creation.cylinder(radius=0.2, segment=[[-0.5, 0.0, 0.0], [-0.5, 2.0, 0.0]], sections=32)
-    surface = trimesh.util.concatenate([arm, body])
-    mesh = Mesh.from_arrays(surface.vertices, surface.faces)
+def test_rig_runs_the_surface_stage_in_numpy_as_torch_runs_it() -> None:
+    config = SurfaceConfig(width=16, count=8)
+    torch.manual_seed(0)
+    head = SurfaceHead(config).eval()
+    refiner = SurfaceRefiner(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})
+    rng = np.random.default_rng(0)
+    for role, sizes in ((0, (5, 8)), (len(MOVED_ROLES) - 1, (0, 3))):  # a near ball with no points in it pools zeros
+        balls = [rng.normal(size=(size, 6)).astype(np.float32) for size in sizes]
+        points, mask = np.zeros((1, 2, 8, 6), np.float32), np.zeros((1, 2, 8), bool)
+        for i, found in enumerate(balls):
+            points[0, i, : len(found)], mask[0, i, : len(found)] = found, True
+        with torch.no_grad():
+            moved = head(torch.as_tensor(points), torch.as_tensor(mask), torch.tensor([role]), torch.tensor([0.4]))
+        np.testing.assert_allclose(refiner.step(balls, role, 0.4), moved[0].numpy(), atol=1e-5)
+
+
+def test_the_body_axes_are_its_left_up_and_where_its_toes_point() -> None:
     landmarks = np.zeros((len(LANDMARKS), 3))
-    for role, at in (("LeftArm", [0.2, 1.0, 0.0]), ("LeftForeArm", [0.5, 1.03, 0.02]), ("LeftHand", [0.8, 1.0, 0.0]),
-                     ("RightArm", [3.0, 1.0, 0.0]), ("RightForeArm", [3.3, 1.03, 0.02]), ("RightHand", [3.6, 1.0, 0.0])):
-        landmarks[LANDMARKS.index(role)] = at
-    centred = centred_in_limbs(landmarks, mesh, CROSSING * np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
-    np.testing.assert_allclose(centred[LANDMARKS.index("LeftForeArm")], [0.5, 1.0, 0.0], atol=2e-3)
-    np.testing.assert_allclose(centred[LANDMARKS.index("LeftHand")], [0.8, 1.0, 0.0], atol=2e-3)
-    right = [LANDMARKS.index(role) for role in ("RightArm", "RightForeArm", "RightHand")]
-    np.testing.assert_array_equal(centred[right], landmarks[right])
+    landmarks[PAIRS[:, 0], 0], landmarks[PAIRS[:, 1], 0] = 1.0, -1.0  # left at +X
+    for side in SIDES:
+        landmarks[LANDMARKS.index(side + "ToeBase"), 2] = 0.3  # toes ahead of the ankles, along +Z
+    np.testing.assert_allclose(body_axes(landmarks), np.eye(3), atol=1e-12)
+    turn = np.array([[0.8, 0.0, 0.6], [0.0, 1.0, 0.0], [-0.6, 0.0, 0.8]])  # about +Y
+    np.testing.assert_allclose(body_axes(landmarks @ turn.T), turn.T, atol=1e-12)  # rows: the turned axes
+    landmarks[[LANDMARKS.index(side + "ToeBase") for side in SIDES], 2] = -0.3
+    np.testing.assert_allclose(body_axes(landmarks)[2], [0, 0, -1], atol=1e-12)
+
+
+def test_a_ball_is_the_points_within_its_radius_along_its_axes_at_most_count_of_them() -> None:
+    points = np.zeros((5, 6), np.float32)
+    points[:, 0] = [1.0, 1.1, 1.45, 2.0, 0.0]
+    points[:, 3] = 1.0  # normals along +X
+    mirrored = np.diag([-1.0, 1.0, 1.0])
+    found = ball(points, np.array([1.0, 0.0, 0.0]), mirrored, 0.5, 10, np.random.default_rng(0))
+    np.testing.assert_allclose(np.sort(found[:, 0]), [-0.9, -0.2, 0.0], atol=1e-6)  # over the radius, mirrored
+    np.testing.assert_allclose(found[:, 3], -1.0)
+    assert len(ball(points, np.array([1.0, 0.0, 0.0]), np.eye(3), 0.5, 2, np.random.default_rng(0))) == 2
+
+
+def test_a_batchs_target_moves_each_start_onto_its_joint_along_the_axes_it_is_read_along() -> None:
+    rng = np.random.default_rng(2)
+    draft = sample_humanoid(rng)
+    rig = finish(draft, rng, 2, upright=1.0).rig
+    body = body_of(rig.mesh, rig.skeleton, "synth_humanoid_2", True, 512)
+    config = SurfaceConfig(points=512, count=16)
+    points, mask, role, level, procedural, target = make_surface_batch([body], config)(torch.Generator().manual_seed(0), 64)
+    assert points.shape == (64, 2, 16, 6) and mask[:, 1].sum(dim=1).min() > 0 and (procedural == 1).all()
+    assert (points[mask][:, :3].norm(dim=-1) < 1).all()
+    height = np.ptp(body.points[:, 1])
+    assert 0.005 < float(target.norm(dim=-1).mean()) * config.near < 2 * 0.05 * np.sqrt(3)  # a few % of the height off
+    assert set(role.tolist()) == set(range(len(MOVED_ROLES)))
+    assert ((level > -0.2) & (level < 1.2)).all() and height > 0
+
+
+def test_export_puts_a_surface_stage_after_the_landmark_heads(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    head, surface = LandmarkHead(LandmarkConfig(width=32, hidden=16)), SurfaceHead(SurfaceConfig(width=16, count=8))
+    torch.save({"model": head.state_dict(), "model_config": {"kind": "landmarks", **head.config.to_dict()}, "step": 3},
+               tmp_path / "heads.pt")
+    torch.save({"model": surface.state_dict(), "model_config": {"kind": "landmark_surface", **surface.config.to_dict()},
+                "step": 5}, tmp_path / "surface.pt")
+    result = CliRunner().invoke(train_command, ["export", str(tmp_path / "heads.pt"), "--surface", str(tmp_path / "surface.pt"),
+                                                str(tmp_path / "both.pt")])
+    assert result.exit_code == 0, result.output
+    finder = load_landmark_finder(tmp_path / "both.pt")
+    assert finder.config.members == 1 and finder.surface.config == surface.config
+    np.testing.assert_array_equal(finder.surface.weights["out.2.bias"], surface.state_dict()["out.2.bias"].numpy())
+    assert load_landmark_finder(tmp_path / "heads.pt").surface is None
+    result = CliRunner().invoke(train_command, ["export", str(tmp_path / "surface.pt"), "--surface", str(tmp_path / "surface.pt"),
+                                                str(tmp_path / "wrong.pt")])
+    assert isinstance(result.exception, RigcliError) and not (tmp_path / "wrong.pt").exists()
+
+
+@requires_shared
+@pytest.mark.slow
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_the_surface_stage_brings_each_rigged_humanoids_landmarks_nearer_the_artists() -> None:
+    rigger = Rigger(template="mixamo")
+    finder = rigger.landmark_finder
+    assert finder.surface is not None
+    for name in HUMANOIDS:
+        prepared = Prepared(load_mesh(RIGGED / f"{name}.obj"))
+        hidden, curve, cube = rigger.turned_states(prepared, rigger.template_turns)
+        first = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
+        moved = finder.surface.refined(first, surface_points(prepared.mesh, finder.surface.config.points))
+        truth, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(prepared.mesh.vertices))
+        joints = landmark_joints(truth.names, truth.parents)
+        joints = joints if joints is not None else shape_landmark_joints(truth.joints, truth.parents)
+        if np.subtract(*truth.joints[joints[[LANDMARKS.index(side + "UpLeg") for side in SIDES]], 0]) < 0:
+            joints = joints[SWAPPED]  # its Left is the viewer's
+        known = [landmark for landmark, _, _ in MOVED if joints[landmark] >= 0]
+        artist = truth.joints[joints[known]]
+        before = np.linalg.norm(first[known] - artist, axis=1).mean()
+        after = np.linalg.norm(moved[known] - artist, axis=1).mean()
+        assert after < 0.95 * before, name
 
 
 def test_the_template_is_mixamos_hierarchy_and_reaches_the_top_of_the_head_and_the_toes() -> None:

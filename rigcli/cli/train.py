@@ -1,4 +1,4 @@
-"""`rig-train selector|keep|root|landmarks|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|keep|root|landmarks|landmark-surface|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -16,6 +16,7 @@ from rigcli.cli.common import run
 from rigcli.io.atomic import atomic_output
 from rigcli.models import read_checkpoint, selector_path
 from rigcli.preprocess.up_scorer import UpScorerConfig
+from rigcli.skeleton.landmark_surface import SurfaceConfig
 from rigcli.skeleton.landmarks import LandmarkConfig
 from rigcli.skeleton.root import RootConfig
 from rigcli.skeleton.select import SelectorConfig
@@ -142,6 +143,21 @@ def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden:
                     validation_percent=validation_percent, exclude=exclude_prefix, init=init, synth=synth)
 
 
+@command.command(name="landmark-surface")
+@training_options(batch_size=128)
+@run_folder("runs/landmark_surface", "the cached bodies (surface samples and landmarks)")
+@click.option("--validation-percent", default=20, show_default=True, help="Artists' humanoids held out, as the selector's.")
+@click.option("--synth", default=200, show_default=True, help="Procedural humanoids added.")
+def landmark_surface(data: Path, out: Path, device: str, validation_percent: int, synth: int,
+                     exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the landmark finder's surface stage on the humanoids of a folder with a MANIFEST.tsv (not shards)."""
+    from rigcli.skeleton.train_landmark_surface import train_landmark_surface
+
+    model_config = SurfaceConfig(**read_checkpoint(init, "landmark_surface")[1]) if init is not None else SurfaceConfig()
+    train_landmark_surface(data, out, model_config, TrainConfig(**train_options), device,
+                           validation_percent=validation_percent, exclude=exclude_prefix, init=init, synth=synth)
+
+
 @command.command()
 @training_options(batch_size=32)
 @run_folder("runs/keep", "the cached examples and the selector with the new head (selector.pt)")
@@ -195,9 +211,11 @@ def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tupl
 @click.argument("output", type=click.Path(path_type=Path))
 @click.option("--threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
               help="A selector's keep threshold, chosen on held-out rigs after training.")
-def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None) -> None:
+@click.option("--surface", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="A landmark surface stage's checkpoint, to follow the landmark finders in OUTPUT.")
+def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None, surface: Path | None) -> None:
     """Write CHECKPOINTS' model weights and config (no optimizer state) to OUTPUT for weights/:
-    one checkpoint's, or several landmark finders' as one that averages them."""
+    one checkpoint's, or several landmark finders' as one that averages them (and `--surface`'s stage after them)."""
     states = [torch.load(checkpoint, map_location="cpu", weights_only=False) for checkpoint in checkpoints]
     state = states[0]
     if len(states) > 1:
@@ -209,8 +227,13 @@ def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None)
         if model_config["kind"] != "selector":
             raise click.UsageError(f"--threshold is for a selector, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
         model_config["threshold"] = threshold
+    model = state["model"]
+    if surface is not None:
+        from rigcli.skeleton.landmarks import with_surface
+
+        model, model_config = with_surface(model, model_config, read_checkpoint(surface, "landmark_surface"))
     with atomic_output(output) as temporary:
-        torch.save({"model": state["model"], "model_config": model_config, "step": state["step"]}, temporary)
+        torch.save({"model": model, "model_config": model_config, "step": state["step"]}, temporary)
 
 
 def main() -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +25,9 @@ from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.names import SIDES
 from rigcli.skeleton.root import PointingConfig, pointed
+
+if TYPE_CHECKING:
+    from rigcli.skeleton.landmark_surface import SurfaceRefiner
 
 CENTRE = ("Hips", "Spine2", "Neck", "Head")  # Spine2: the top of the chest, where the arms hang
 LIMB = ("Shoulder", "Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot", "ToeBase")
@@ -43,10 +47,10 @@ class LandmarkConfig(PointingConfig):
 
 class LandmarkFinder:
     """The trained landmark finder as `rig` runs it: the mean of its heads' forward passes
-    (`LandmarkHead`'s, train_landmarks.py) in numpy."""
+    (`LandmarkHead`'s, train_landmarks.py) in numpy, and the `surface` stage that follows them, where the file has one."""
 
-    def __init__(self, config: LandmarkConfig, heads: list[Weights]) -> None:
-        self.config, self.heads = config, heads
+    def __init__(self, config: LandmarkConfig, heads: list[Weights], surface: SurfaceRefiner | None = None) -> None:
+        self.config, self.heads, self.surface = config, heads, surface
 
     def positions(self, hidden: np.ndarray, joints: np.ndarray) -> np.ndarray:
         """`(L,3)` the `LANDMARKS` of one curve skeleton, pairs in either order, from its joints'
@@ -126,9 +130,17 @@ def mirrored_pairs(landmarks: np.ndarray) -> np.ndarray:
 
 def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
     """The landmark finder of a checkpoint, as numpy (config inside; optimizer state ignored)."""
+    from rigcli.skeleton.landmark_surface import SurfaceConfig, SurfaceRefiner  # which reads this module's landmarks
+
     weights, config = read_arrays(path, "landmarks")
+    surface = config.pop("surface", None)
+    if surface is not None:
+        prefix = "surface."
+        surface = SurfaceRefiner(SurfaceConfig(**surface), {name[len(prefix):]: array for name, array in weights.items()
+                                                             if name.startswith(prefix)})
     config = LandmarkConfig(**config)
-    return LandmarkFinder(config, [member_weights(weights, member, config.members) for member in range(config.members)])
+    return LandmarkFinder(config, [member_weights(weights, member, config.members) for member in range(config.members)],
+                          surface)
 
 
 def member_weights(weights: Weights, member: int, members: int) -> Weights:
@@ -137,6 +149,15 @@ def member_weights(weights: Weights, member: int, members: int) -> Weights:
         return weights
     prefix = f"members.{member}."
     return {name[len(prefix):]: array for name, array in weights.items() if name.startswith(prefix)}
+
+
+def with_surface(model: dict, config: dict, surface: tuple[dict, dict]) -> tuple[dict, dict]:
+    """A landmark checkpoint's weights `model` and `config` with the surface stage's `surface`
+    (weights and config, as `read_checkpoint` gives them) after its heads."""
+    if config.get("kind") != "landmarks":
+        raise RigcliError("a surface stage follows a landmark finder")
+    weights, surface_config = surface
+    return {**model, **{f"surface.{name}": tensor for name, tensor in weights.items()}}, {**config, "surface": surface_config}
 
 
 def ensemble(states: list[dict]) -> dict:

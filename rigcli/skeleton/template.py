@@ -2,9 +2,7 @@
 the mesh's frame at the landmarks the landmark finder finds (landmarks.py), so that motion made
 for Mixamo's rigs plays on it as it is.
 
-Each elbow, wrist, knee and ankle is moved to the middle of the mesh's cross-section through it,
-on the limb's axis where artists put these joints, and then each left and right pair is made
-mirror images, as Mixamo's rigs are. The spine's two lower joints
+Each left and right pair of landmarks is made mirror images, as Mixamo's rigs are. The spine's two lower joints
 divide the way from the hips to the chest's top in three; the top of the head and the tips of the
 toes, which no curve joint reaches, are where the mesh ends above the head and ahead of each toe.
 What the template does not reach of the generated skeleton (a tail, wings, a cape) joins it as
@@ -16,13 +14,13 @@ palm that end within a hand's reach.
 from __future__ import annotations
 
 import numpy as np
-from trimesh.intersections import mesh_plane
 
 from rigcli.geometry import bone_segments, nearest_segments, point_segment_distances, unit
 from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import at_own_turn, learned_skeleton
+from rigcli.skeleton.landmark_surface import surface_points
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector
@@ -45,8 +43,6 @@ FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")  # Mixamo's, each 1..3 a
 HAND_REACH = 1.5  # of the forearm's length: how far from the wrist a finger may end
 THUMB_REACH = 0.7  # of the other fingers' median: a thumb leaves nearer the wrist than this
 PALMS = np.linspace(0.2, 1.0, 9)  # of the forearm's length: the palm sizes tried, where the fingers part
-LIMBS = (("Arm", "ForeArm", "Hand"), ("UpLeg", "Leg", "Foot"))  # the joints along each limb, from the body out
-CROSSING = 0.05  # of the diagonal: how far round a limb joint the cross-section it is centred in reaches
 
 
 def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
@@ -62,29 +58,6 @@ def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> S
     index = {role: i for i, role in enumerate(ROLES)}
     parents = np.array([index[parent] if parent else -1 for _, parent in TEMPLATE])
     return Skeleton(np.array([at[role] for role in ROLES]), parents, tuple(PREFIX + role for role in ROLES))
-
-
-def centred_in_limbs(landmarks: np.ndarray, mesh: Mesh, reach: float) -> np.ndarray:
-    """`landmarks` `(L,3)` (`LANDMARKS`, sided) with each elbow, wrist, knee and ankle moved, in the
-    plane across its limb there, to the middle of the mesh's cross-section within `reach` of it
-    (its edges' midpoints weighted by their lengths); one whose plane meets no surface near stays."""
-    surface = mesh.to_trimesh()
-    at = {role: i for i, role in enumerate(LANDMARKS)}
-    centred = landmarks.copy()
-    for side in SIDES:
-        for start, middle, end in LIMBS:
-            for role, (before, after) in ((middle, (start, end)), (end, (middle, end))):
-                joint, along = landmarks[at[side + role]], landmarks[at[side + after]] - landmarks[at[side + before]]
-                if np.linalg.norm(along) < 1e-9:
-                    continue
-                along = unit(along)
-                edges = mesh_plane(surface, along, joint)
-                middles, lengths = edges.mean(axis=1), np.linalg.norm(edges[:, 1] - edges[:, 0], axis=1)
-                near = np.linalg.norm(middles - joint, axis=1) < reach
-                if lengths[near].sum() > 0:
-                    shift = (middles[near] * lengths[near, None]).sum(axis=0) / lengths[near].sum() - joint
-                    centred[at[side + role]] = joint + shift - (shift @ along) * along
-    return centred
 
 
 def head_top(head: np.ndarray, neck: np.ndarray, vertices: np.ndarray) -> np.ndarray:
@@ -244,7 +217,9 @@ def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
     hidden, curve, cube = states
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     landmarks = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
-    landmarks = mirrored_pairs(centred_in_limbs(landmarks, mesh, CROSSING * diagonal))
+    if finder.surface is not None:
+        landmarks = finder.surface.refined(landmarks, surface_points(mesh, finder.surface.config.points))
+    landmarks = mirrored_pairs(landmarks)
     template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
     generated = learned_skeleton(selector, at_own_turn(states))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
