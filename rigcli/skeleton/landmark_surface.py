@@ -21,7 +21,9 @@ from rigcli.rig import Mesh
 from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS
 from rigcli.skeleton.names import SIDES
 
-PARTS = ("Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot")  # the limb joints moved (not the clavicles nor toes)
+# The limb joints moved: not the clavicles nor the toes, nor the elbows, whose moves shorten the
+# forearm that a hand's fingers are measured by (template.py) more than they bring the elbows nearer.
+PARTS = ("Arm", "Hand", "UpLeg", "Leg", "Foot")
 ROLES = CENTRE + PARTS
 # (landmark, role, side): side 1 reads the body mirrored, its outward way being the character's right.
 MOVED = tuple((LANDMARKS.index(role), r, 0) for r, role in enumerate(CENTRE)) + tuple(
