@@ -7,7 +7,8 @@ put a humanoid's 15 main joints to the artist's.
 On every humanoid of the folder (MANIFEST.tsv's category): per method, the mean and the worst
 distance, as a share of the mesh's bounding-box diagonal, of the hips, the chest's top, neck, head,
 both shoulders (the upper arms' heads), elbows, wrists, hips' leg joints, knees and ankles to the
-artist's joints of the same roles. The artist's roles come from the joint names as retargeting
+artist's joints of the same roles; then per landmark its mean and worst over the models, and
+the mean and the worst of those means. The artist's roles come from the joint names as retargeting
 reads them (rigcli.export.retarget), or, where the names give none, from the skeleton's shape
 (rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
 Mixamo's Left is the character's, at +X as it faces +Z; an artist whose Left is at -X (the viewer's
@@ -75,6 +76,24 @@ def named_positions(joints: np.ndarray, names) -> dict[str, np.ndarray]:
     return found
 
 
+def landmark_table(results: dict[str, dict]) -> Table:
+    """Per landmark, over the models that have it: the mean and the worst distance of each method."""
+    table = Table(title="per landmark over the models (distance / bounding-box diagonal)")
+    for column in ("landmark", *(f"{m.split()[0]} {k}" for m in METHODS for k in ("mean", "worst"))):
+        table.add_column(column, justify="left" if column == "landmark" else "right")
+    means = {m: [] for m in METHODS}
+    for role in MAIN:
+        cells = []
+        for m in METHODS:
+            found = [r[m]["distances"][role] for r in results.values() if role in r[m]["distances"]]
+            means[m].append(np.mean(found) if found else np.nan)
+            cells += [f"{100 * np.mean(found):.1f}%", f"{100 * max(found):.1f}%"] if found else ["", ""]
+        table.add_row(role, *cells)
+    table.add_row("mean / worst landmark", *(cell for m in METHODS for cell in (
+        f"{100 * np.nanmean(means[m]):.1f}%", f"{100 * np.nanmax(means[m]):.1f}%")))
+    return table
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
@@ -121,6 +140,8 @@ def main() -> None:
             f"{100 * np.nanmax([r[m]['worst'] for r in results.values()]):.1f}%",
             str(sum(len(r[m]["missing"]) for r in results.values())))), "")
     Console().print(table)
+    if results:
+        Console().print(landmark_table(results))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
 
