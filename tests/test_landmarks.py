@@ -452,13 +452,15 @@ def test_separable_fingers_are_four_joints_from_knuckle_to_tip_thumb_first_then_
 
 
 @pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
-@pytest.mark.parametrize("seed", [50, 8, 31])  # T pose, relaxed, a robot in the A pose
-def test_a_fingered_humanoids_template_names_each_finger_mixamos_way_where_the_finger_is(seed: int) -> None:
+@pytest.mark.parametrize("seed, facing", [(50, "+z"), (8, "+z"), (31, "+z"), (50, "+x")])  # T pose, relaxed, a robot in the A pose
+def test_a_fingered_humanoids_template_names_each_finger_mixamos_way_where_the_finger_is(seed: int, facing: str) -> None:
     draft, mesh = procedural_humanoid(seed)
     assert "fingers" in draft.tags
+    turn = np.eye(3) if facing == "+z" else np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # a quarter turn about Y
+    mesh = Mesh.from_arrays(mesh.vertices @ turn.T, mesh.faces)
     skeleton = Rigger(template="mixamo").skeleton(mesh)
     assert skeleton.names[: len(MIXAMO)] == MIXAMO and list(skeleton.parents[: len(MIXAMO)]) == MIXAMO_PARENTS
-    truth = dict(zip(draft.skeleton.names, draft.skeleton.joints))
+    truth = dict(zip(draft.skeleton.names, draft.skeleton.joints @ turn.T))
     for side in SIDES:
         hand = skeleton.names.index(f"mixamorig:{side}Hand")
         for finger in FINGERS:

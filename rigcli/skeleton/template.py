@@ -21,7 +21,7 @@ from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import at_own_turn, learned_skeleton
 from rigcli.skeleton.landmark_surface import surface_points
-from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, mirrored_pairs, sided
+from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, left_axis, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector
 from rigcli.skinning.parts import connected_parts, weld
@@ -37,7 +37,8 @@ TEMPLATE = (
 )
 ROLES = tuple(role for role, _ in TEMPLATE)
 LEVEL = np.array([1.0, 0.0, 1.0])  # keeps the horizontal part of a Y-up direction
-FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads it
+FRONT = np.array([0.0, 0.0, 1.0])  # where a humanoid faces, as names.py reads it, unless it stands sideways
+UP = np.array([0.0, 1.0, 0.0])
 EXTRA_REACH = 0.1  # of the diagonal: generated joints farther from every template bone are an extra part
 FINGERS = ("Thumb", "Index", "Middle", "Ring", "Pinky")  # Mixamo's, each 1..3 and a tip, 4
 HAND_REACH = 1.5  # of the forearm's length: how far from the wrist a finger may end
@@ -45,16 +46,17 @@ THUMB_REACH = 0.7  # of the other fingers' median: a thumb leaves nearer the wri
 PALMS = np.linspace(0.2, 1.0, 9)  # of the forearm's length: the palm sizes tried, where the fingers part
 
 
-def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray) -> Skeleton:
+def mixamo_skeleton(landmarks: dict[str, np.ndarray], vertices: np.ndarray, front: np.ndarray = FRONT) -> Skeleton:
     """Mixamo's skeleton at `landmarks` (role -> position, in the mesh's frame, each side's
-    where `sided` puts it), kept within the mesh `vertices`' `(V,3)` bounds and finished to them."""
+    where `sided` puts it), kept within the mesh `vertices`' `(V,3)` bounds and finished to them;
+    `front`: the way the body faces."""
     low, high = vertices.min(axis=0), vertices.max(axis=0)
     at = {role: np.clip(position, low, high) for role, position in landmarks.items()}  # no foot below the ground
     hips, chest = at["Hips"], at["Spine2"]
     at["Spine"], at["Spine1"] = hips + (chest - hips) / 3, hips + 2 * (chest - hips) / 3
     at["HeadTop_End"] = head_top(at["Head"], at["Neck"], vertices)
     for side in SIDES:
-        at[side + "Toe_End"] = toe_end(at[side + "ToeBase"], at[side + "Foot"], vertices)
+        at[side + "Toe_End"] = toe_end(at[side + "ToeBase"], at[side + "Foot"], vertices, front)
     index = {role: i for i, role in enumerate(ROLES)}
     parents = np.array([index[parent] if parent else -1 for _, parent in TEMPLATE])
     return Skeleton(np.array([at[role] for role in ROLES]), parents, tuple(PREFIX + role for role in ROLES))
@@ -69,12 +71,12 @@ def head_top(head: np.ndarray, neck: np.ndarray, vertices: np.ndarray) -> np.nda
     return np.array([head[0], top, head[2]])
 
 
-def toe_end(toe: np.ndarray, foot: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+def toe_end(toe: np.ndarray, foot: np.ndarray, vertices: np.ndarray, front: np.ndarray = FRONT) -> np.ndarray:
     """Ahead of `toe`, the way from the ankle `foot` along the ground (else the front), as far as
     the mesh within a foot's length of the toe reaches; a quarter of the foot at least."""
     length = max(float(np.linalg.norm(toe - foot)), 1e-9)
     ahead = (toe - foot) * LEVEL
-    ahead = ahead / np.linalg.norm(ahead) if np.linalg.norm(ahead) > 0.1 * length else FRONT
+    ahead = ahead / np.linalg.norm(ahead) if np.linalg.norm(ahead) > 0.1 * length else front
     near = vertices[np.linalg.norm(vertices - toe, axis=1) <= length]
     reach = max(float(((near - toe) @ ahead).max()) if len(near) else 0.0, 0.25 * length)
     return toe + reach * ahead
@@ -114,9 +116,10 @@ def nearest_joint(skeleton: Skeleton, point: np.ndarray) -> int:
     return int(skeleton.bones[closest[0], int(along[0] > 0.5)])
 
 
-def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) -> Skeleton:
+def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray, front: np.ndarray = FRONT) -> Skeleton:
     """`template` with Mixamo's fingers (`mixamorig:LeftHandThumb1`..`4`, `Index`, ...) below each
-    hand whose mesh (`vertices`, `faces`) has 3 to 5 separable fingers; other hands are left as they are."""
+    hand whose mesh (`vertices`, `faces`) has 3 to 5 separable fingers, the body facing `front`;
+    other hands are left as they are."""
     vertex_of = weld(vertices)[1]
     welded = vertices[np.unique(vertex_of, return_index=True)[1]]  # one vertex of each point, in the mesh's frame
     faces = vertex_of[faces]
@@ -124,7 +127,7 @@ def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) ->
     joints, parents, names = list(template.joints), list(template.parents), list(template.names)
     for side in SIDES:
         hand = PREFIX + side + "Hand"
-        chains = finger_chains(at[hand], at[PREFIX + side + "ForeArm"], welded, faces)
+        chains = finger_chains(at[hand], at[PREFIX + side + "ForeArm"], welded, faces, front)
         for finger, chain in chains.items():
             for i, joint in enumerate(chain):
                 parents.append(names.index(hand) if i == 0 else len(joints) - 1)
@@ -133,16 +136,17 @@ def with_fingers(template: Skeleton, vertices: np.ndarray, faces: np.ndarray) ->
     return Skeleton(np.array(joints), np.array(parents), tuple(names))
 
 
-def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> dict[str, np.ndarray]:
+def finger_chains(hand: np.ndarray, forearm: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                  front: np.ndarray = FRONT) -> dict[str, np.ndarray]:
     """Finger (`FINGERS`) -> four joints, knuckle to tip, along each separable finger
-    (`finger_pieces`) of the hand at `hand` (the wrist), named by `finger_names`; none unless
-    there are 3 to 5."""
+    (`finger_pieces`) of the hand at `hand` (the wrist), named by `finger_names` as seen by a body
+    facing `front`; none unless there are 3 to 5."""
     pieces = finger_pieces(hand, forearm, vertices, faces)
     if not 3 <= len(pieces) <= len(FINGERS):  # two pieces are a mitten and its thumb
         return {}
     chains = [finger_curve(vertices[piece], hand) for piece in pieces]
     centres = np.array([chain.mean(axis=0) - hand for chain in chains])
-    named = dict(zip(finger_names(centres @ unit(hand - forearm), centres @ FRONT), chains))
+    named = dict(zip(finger_names(centres @ unit(hand - forearm), centres @ front), chains))
     return {finger: named[finger] for finger in FINGERS if finger in named}
 
 
@@ -220,6 +224,8 @@ def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
     if finder.surface is not None:
         landmarks = finder.surface.refined(landmarks, surface_points(mesh, finder.surface.config.points))
     landmarks = mirrored_pairs(landmarks)
-    template = with_fingers(mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices), mesh.vertices, mesh.faces)
+    front = np.cross(left_axis(landmarks), UP)  # +Z for a humanoid whose left is +X
+    template = mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices, front)
+    template = with_fingers(template, mesh.vertices, mesh.faces, front)
     generated = learned_skeleton(selector, at_own_turn(states))
     return with_extra_parts(template, generated, EXTRA_REACH * diagonal)
