@@ -1,6 +1,7 @@
 """Up-axis detection: does `--up auto` find which way up each model came, and what does a miss cost?
 
     python benchmarks/orientation.py [--data ../shared/data/rigged] [--model weights/up.pt] [--quality]
+                                     [--held-out 10 --exclude-prefix mt_]
 
 Every model (all Y up) is turned to each of the six up axes, and once more lying on its side after a
 random turn about its own vertical (its facing changes, so its rig may too). Prints the scorer's
@@ -8,6 +9,8 @@ accuracy per axis, its misses, and its time a mesh. With `--quality` it also rig
 found, the turned-back mesh is the upright one bit for bit (checked), so its rig is the upright rig;
 the misses and the side-lying turns are rigged again, and CD-J2J (default skeleton) and skinning L1
 (the artist's skeleton, the default skinning) are compared with the upright figures.
+`--data ../shared/data/train --held-out 10 --exclude-prefix mt_` scores the artist rigs the scorer's
+training holds out.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from rich.console import Console
 from rich.table import Table
 from scipy.spatial.transform import Rotation
 
+from rigcli.data.dataset import is_held_out
 from rigcli.eval.skeleton import skeleton_metrics
 from rigcli.eval.skinning import average_l1
 from rigcli.io.mesh import load_mesh
@@ -61,6 +65,8 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=SHARED / "data" / "rigged")
     parser.add_argument("--model", type=Path, default=up_path())
     parser.add_argument("--quality", action="store_true", help="also rig the misses and the side-lying turns")
+    parser.add_argument("--held-out", type=int, metavar="PERCENT", help="only the rigs training holds out at this percent")
+    parser.add_argument("--exclude-prefix", nargs="+", default=[], help="leave out the models whose name starts so")
     args = parser.parse_args()
     scorer = load_up_scorer(args.model)
     rigger = Rigger()
@@ -71,6 +77,8 @@ def main() -> None:
     misses, seconds, verdicts = [], [], []
     for rig_path in sorted(args.data.glob("*_rig.txt")):
         name = rig_path.name[: -len("_rig.txt")]
+        if name.startswith(tuple(args.exclude_prefix)) or (args.held_out is not None and not is_held_out(name, args.held_out)):
+            continue
         upright = load_mesh(args.data / f"{name}.obj")
         truth, truth_weights = read_rignet(rig_path, len(upright.vertices))
         cube = UnitCube.fit(upright.vertices)
