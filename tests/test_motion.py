@@ -165,6 +165,23 @@ def test_the_walk_on_each_humanoid_keeps_legs_under_hips_moves_no_vertex_far_and
     assert_walks_sanely(artist_rig(name))
 
 
+@requires_shared
+def test_a_humanoid_modelled_facing_x_walks_the_way_it_faces_as_it_would_facing_z() -> None:
+    artist = artist_rig("khronos_CesiumMan").skeleton  # faces +Z; named as Mixamo's, as the template is
+    roles = skeleton_roles(artist)
+    names = tuple(f"mixamorig:{roles[j]}" if j in roles else name for j, name in enumerate(artist.names))
+    skeleton = Skeleton(artist.joints, artist.parents, names)
+    turn = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()  # a quarter turn about Y: +Z to +X
+    sideways = Skeleton(skeleton.joints @ turn.T, skeleton.parents, skeleton.names)
+    clip, turned = retarget(read_bvh(WALK), skeleton), retarget(read_bvh(WALK), sideways)
+    hips = [j for j, role in skeleton_roles(skeleton).items() if role == "Hips"][0]
+    walked = turned.translations[-1, hips] - turned.translations[0, hips]
+    assert walked[0] > 2 * abs(walked[2])  # along +X, where it faces
+    assert np.allclose(turned.translations, clip.translations @ turn.T, atol=1e-9)
+    expected = turn @ Rotation.from_quat(clip.rotations.reshape(-1, 4)).as_matrix() @ turn.T
+    assert np.allclose(Rotation.from_quat(turned.rotations.reshape(-1, 4)).as_matrix(), expected, atol=1e-9)
+
+
 def assert_walks_sanely(rig: Rig, knee_rise: float = 0.01) -> None:
     """The walk played on `rig`, once it is walking: its feet below its knees, its knees below its
     hips (or above them by at most `knee_rise` of the height), no vertex further from its rest

@@ -130,11 +130,18 @@ def ancestors(parents: np.ndarray, joint: int) -> set[int]:
 
 
 def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
-    """`motion` played on `skeleton` (Y up, facing +Z), resampled to `fps`, named as the motion;
-    `RigcliError` when the skeleton is not a humanoid's, `InputError` when the motion is not."""
+    """`motion` played on `skeleton` (Y up, facing +Z or along X), resampled to `fps`, named as the
+    motion, walking the way the rig faces; `RigcliError` when the skeleton is not a humanoid's,
+    `InputError` when the motion is not."""
     rig_roles = skeleton_roles(skeleton)
     if rig_roles is None:
         raise RigcliError("--motion needs a humanoid, and the skeleton is not one (Y up, facing +Z)")
+    turn = facing_turn(rig_front(skeleton, rig_roles), FRONT)
+    if not np.allclose(turn, np.eye(3)):  # played on the rig turned to face +Z, then turned back
+        clip = retarget(motion, Skeleton(skeleton.joints @ turn.T, skeleton.parents, skeleton.names), fps)
+        rotations = Rotation.from_matrix(turn.T @ Rotation.from_quat(clip.rotations.reshape(-1, 4)).as_matrix() @ turn)
+        return Clip(clip.name, clip.times, continuous(rotations.as_quat().reshape(clip.rotations.shape)),
+                    clip.translations @ turn, clip.fps)
     sources = motion_roles(motion)
     targets = {role: joint for joint, role in rig_roles.items() if role in sources}
 
@@ -166,6 +173,19 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
     translations = np.tile(skeleton.joints - parent_positions, (len(times), 1, 1))
     translations[:, targets["Hips"]] += hips_travel(positions, rest, sources, skeleton.joints, targets, heading)
     return Clip(motion.name, times, continuous(quaternions), translations, fps)
+
+
+def rig_front(skeleton: Skeleton, roles: dict[int, str]) -> np.ndarray:
+    """The way a humanoid rig faces, +Z, -Z, +X or -X: across its left (from its right up leg to its
+    left one), level and snapped to an axis as the template's sides are (rigcli.skeleton.landmarks)."""
+    at = {role: skeleton.joints[joint] for joint, role in roles.items()}
+    if "LeftUpLeg" not in at or "RightUpLeg" not in at:
+        return FRONT
+    left = at["LeftUpLeg"] - at["RightUpLeg"]
+    axis = 0 if abs(left[0]) >= abs(left[2]) else 2
+    level = np.zeros(3)
+    level[axis] = 1.0 if left[axis] >= 0 else -1.0
+    return np.cross(level, [0.0, 1.0, 0.0])
 
 
 def skeleton_roles(skeleton: Skeleton) -> dict[int, str] | None:
