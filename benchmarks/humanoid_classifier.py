@@ -7,7 +7,7 @@ A model is a humanoid where its folder's MANIFEST.tsv files it in the category h
 folder without one (`python -m rigcli.data.synth --format obj`), where its name starts "humanoid_".
 Per `--up` setting (as `rig --up` turns the mesh first) the landmark finder's likelihood, averaged
 over its turns as `rig` reads it; the table lists every model it gets wrong and counts the rest.
-"Mixamo-named" says where the artist's own skeleton carries a humanoid's joint names anyway.
+"humanoid-named" says where the artist's own skeleton carries a humanoid's joint names anyway.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ def main() -> None:
     riggers = {up: Rigger(template="auto", up=up) for up in args.up}
     threshold = riggers[args.up[0]].landmark_finder.config.threshold
     wrong = Table(title=f"models taken wrongly (a humanoid at likelihood >= {threshold})")
-    for column in ("model", "humanoid", "Mixamo-named", *(f"--up {up}" for up in args.up)):
+    for column in ("model", "humanoid", "humanoid-named", *(f"--up {up}" for up in args.up)):
         wrong.add_column(column)
     counts = Table(title="humanoids found / others taken for one")
     for column in ("folder", *(f"--up {up}" for up in args.up)):
