@@ -13,10 +13,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from rigcli.models import ModelConfig
 from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.preprocess.sample import sample_surface_points
 from rigcli.rig import Mesh
 from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS
 from rigcli.skeleton.names import SIDES
@@ -46,9 +46,7 @@ class SurfaceConfig(ModelConfig):
 
 def surface_points(mesh: Mesh, count: int, seed: int = 0) -> np.ndarray:
     """`(count,6)` points over `mesh`'s surface, by area, with their faces' normals."""
-    surface = mesh.to_trimesh()
-    points, faces = trimesh.sample.sample_surface(surface, count, seed=seed)
-    return np.concatenate([points, surface.face_normals[faces]], axis=1).astype(np.float32)
+    return np.concatenate(sample_surface_points(mesh.vertices, mesh.faces, count, seed), axis=1).astype(np.float32)
 
 
 def body_axes(landmarks: np.ndarray) -> np.ndarray:

@@ -135,9 +135,7 @@ def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
     weights, config = read_arrays(path, "landmarks")
     surface = config.pop("surface", None)
     if surface is not None:
-        prefix = "surface."
-        surface = SurfaceRefiner(SurfaceConfig(**surface), {name[len(prefix):]: array for name, array in weights.items()
-                                                             if name.startswith(prefix)})
+        surface = SurfaceRefiner(SurfaceConfig(**surface), under(weights, "surface."))
     config = LandmarkConfig(**config)
     return LandmarkFinder(config, [member_weights(weights, member, config.members) for member in range(config.members)],
                           surface)
@@ -145,9 +143,11 @@ def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
 
 def member_weights(weights: Weights, member: int, members: int) -> Weights:
     """The weights of one of the `members` heads a file holds under `members.<member>.` (`ensemble`); a one-head file's as they are."""
-    if members == 1:
-        return weights
-    prefix = f"members.{member}."
+    return weights if members == 1 else under(weights, f"members.{member}.")
+
+
+def under(weights: Weights, prefix: str) -> Weights:
+    """The weights named `prefix...`, without the prefix."""
     return {name[len(prefix):]: array for name, array in weights.items() if name.startswith(prefix)}
 
 
