@@ -36,8 +36,8 @@ from rigcli.skeleton.names import SIDES, humanoid_roles
 from rigcli.skeleton.landmark_surface import MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes, surface_points
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmark_surface import SurfaceHead, body_of, make_batch as make_surface_batch
-from rigcli.skeleton.train_landmarks import (SWAPPED, LandmarkHead, landmark_distances, landmark_joints, make_batch,
-                                           shape_landmark_joints)
+from rigcli.skeleton.train_landmarks import (SWAPPED, LandmarkHead, artist_landmark_joints, landmark_distances,
+                                           landmark_joints, make_batch, shape_landmark_joints)
 
 # Mixamo's skeleton without fingers, as its rigs name and join it.
 MIXAMO = tuple("mixamorig:" + name for name in (
@@ -251,8 +251,7 @@ def test_the_surface_stage_brings_each_rigged_humanoids_landmarks_nearer_the_art
         first = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
         moved = finder.surface.refined(first, surface_points(prepared.mesh, finder.surface.config.points))
         truth, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(prepared.mesh.vertices))
-        joints = landmark_joints(truth.names, truth.parents)
-        joints = joints if joints is not None else shape_landmark_joints(truth.joints, truth.parents)
+        joints = artist_landmark_joints(truth)
         if np.subtract(*truth.joints[joints[[LANDMARKS.index(side + "UpLeg") for side in SIDES]], 0]) < 0:
             joints = joints[SWAPPED]  # its Left is the viewer's
         known = [landmark for landmark, _, _ in MOVED if joints[landmark] >= 0]

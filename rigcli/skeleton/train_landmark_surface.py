@@ -23,7 +23,6 @@ import torch.nn as nn
 
 from rigcli.data.dataset import is_held_out
 from rigcli.data.synth.draft import finish
-from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import RigcliError
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
@@ -32,7 +31,7 @@ from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, ball, body_axes, moved_axes,
                                               surface_points)
 from rigcli.skeleton.landmarks import CENTRE
-from rigcli.skeleton.train_landmarks import humanoid_names, landmark_joints, shape_landmark_joints
+from rigcli.skeleton.train_landmarks import artist_landmark_joints, humanoid_names, landmarked_humanoids
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -81,9 +80,7 @@ class SurfaceHead(nn.Module):
 
 def body_of(mesh: Mesh, skeleton: Skeleton, name: str, procedural: bool, points: int) -> Body | None:
     """The `Body` of a humanoid rigged with `skeleton`, None when neither its names nor its shape give its landmarks."""
-    joints = landmark_joints(skeleton.names, skeleton.parents)
-    if joints is None:
-        joints = shape_landmark_joints(skeleton.joints, skeleton.parents)
+    joints = artist_landmark_joints(skeleton)
     if joints is None:
         return None
     landmarks = np.where((joints >= 0)[:, None], skeleton.joints[np.maximum(joints, 0)], np.nan)
@@ -100,15 +97,9 @@ def load_bodies(folder: Path, exclude: tuple[str, ...], synth: int, points: int,
         if not name.startswith(exclude):
             mesh = load_mesh(folder / f"{name}.obj")
             bodies.append(body_of(mesh, read_rignet(folder / f"{name}_rig.txt", len(mesh.vertices))[0], name, False, points))
-    seed, procedural = 0, 0
-    while procedural < synth:
-        rng = np.random.default_rng(seed)
-        draft = sample_humanoid(rng)
-        if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
-            rig = finish(draft, rng, seed, upright=1.0).rig
-            bodies.append(body_of(rig.mesh, rig.skeleton, f"synth_humanoid_{seed}", True, points))
-            procedural += 1
-        seed += 1
+    for seed, draft, rng in landmarked_humanoids(synth):
+        rig = finish(draft, rng, seed, upright=1.0).rig
+        bodies.append(body_of(rig.mesh, rig.skeleton, f"synth_humanoid_{seed}", True, points))
     bodies = [body for body in bodies if body is not None]
     torch.save(bodies, cache)
     return bodies

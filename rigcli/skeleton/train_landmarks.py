@@ -26,6 +26,7 @@ from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.retarget import NEEDED, named_roles
 from rigcli.models import read_checkpoint
+from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample, example_of, held_out_split, load_rig_examples
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
 from rigcli.skeleton.frames import from_paper_frame
@@ -87,12 +88,29 @@ def humanoid_names(folder: Path) -> set[str]:
         return {row["name"] for row in csv.DictReader(manifest, delimiter="\t") if row["category"] == "humanoid"}
 
 
+def artist_landmark_joints(skeleton: Skeleton) -> np.ndarray | None:
+    """The `skeleton`'s (Y up) `landmark_joints`, else its `shape_landmark_joints`; None when neither maps."""
+    joints = landmark_joints(skeleton.names, skeleton.parents)
+    return joints if joints is not None else shape_landmark_joints(skeleton.joints, skeleton.parents)
+
+
 def targets(examples: list[RigExample], humanoids: set[str]) -> list[np.ndarray | None]:
-    """Each example's `landmark_joints`, else its `shape_landmark_joints`; None for a non-humanoid
-    or one that neither maps."""
-    found = [landmark_joints(e.names, e.parents) if e.name in humanoids else None for e in examples]
-    return [shape_landmark_joints(from_paper_frame(e.artist[0]), e.parents) if j is None and e.name in humanoids else j
-            for e, j in zip(examples, found)]
+    """Each example's `artist_landmark_joints`; None for a non-humanoid or one that does not map."""
+    return [artist_landmark_joints(Skeleton(from_paper_frame(e.artist[0]), e.parents, e.names)) if e.name in humanoids
+            else None for e in examples]
+
+
+def landmarked_humanoids(count: int):
+    """`(seed, draft, rng)` of the first `count` procedural humanoids whose joint names give their
+    landmarks, `rng` as `sample_humanoid` left it (`finish` goes on with it)."""
+    found, seed = 0, 0
+    while found < count:
+        rng = np.random.default_rng(seed)
+        draft = sample_humanoid(rng)
+        if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
+            yield seed, draft, rng
+            found += 1
+        seed += 1
 
 
 def synth_examples(selector: Selector, count: int, cache: Path) -> tuple[list[RigExample], list[RigExample]]:
@@ -111,13 +129,7 @@ def synth_examples(selector: Selector, count: int, cache: Path) -> tuple[list[Ri
                 torch.save(examples, cache)  # a long build resumes where it stopped
         return examples[name]
 
-    humanoids, seed = [], 0
-    while len(humanoids) < count:
-        rng = np.random.default_rng(seed)
-        draft = sample_humanoid(rng)
-        if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
-            humanoids.append(example(f"{SYNTH}humanoid_{seed}", draft, rng, seed))
-        seed += 1
+    humanoids = [example(f"{SYNTH}humanoid_{seed}", draft, rng, seed) for seed, draft, rng in landmarked_humanoids(count)]
     families = [family for family in FAMILIES if family != "humanoid"]
     others = []
     for i in range(count):
