@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rigcli.choices import Y_UP_EXTENSIONS
 from rigcli.errors import ModelMissing, RigcliError
 from rigcli.export.formats import write_rig
 from rigcli.export.retarget import retarget
@@ -47,7 +48,7 @@ class Rigger:
     seed: int = 0
     generator: str = "learned"
     naming: str = "generic"
-    up: str = "y"  # the input's up axis, or "auto": the up scorer's guess
+    up: str | None = None  # the input's up axis, or "auto": the up scorer's guess; None: as `up_axis` says
     template: str = "none"  # "mixamo": Mixamo's skeleton placed by the landmark finder; "auto": on humanoids
     selector_checkpoint: Path | None = None
     landmarks_checkpoint: Path | None = None
@@ -64,7 +65,7 @@ class Rigger:
         outputs appear together when it returns, or none of them. The rig, or None when only the
         skeleton is asked for (then nothing is skinned)."""
         with stage("loading"):
-            mesh = self.upright(load_mesh(source))
+            mesh = self.upright(load_mesh(source), source)
             given = read_rignet(skeleton)[0] if skeleton is not None else None
         prepared = Prepared(mesh)  # what the skeleton and the weights both use
         bones = self.skeleton(mesh, given, prepared)
@@ -93,10 +94,17 @@ class Rigger:
         prepared = Prepared(mesh)
         return self.bind(mesh, self.skeleton(mesh, skeleton, prepared), prepared)
 
-    def upright(self, mesh: Mesh) -> Mesh:
-        """`mesh` turned so that its up axis, as `up` names it or the up scorer finds it, is +Y;
-        where the scorer is unsure, the file's Y up is kept."""
-        axis = self.up
+    def up_axis(self, source: Path | None = None) -> str:
+        """The up setting for the input file `source` (None: a mesh in memory): `up`, or where it is
+        None, Y for the formats that are Y up by definition and "auto" for those that carry no up."""
+        if self.up is not None:
+            return self.up
+        return "y" if source is not None and source.name.lower().endswith(Y_UP_EXTENSIONS) else "auto"
+
+    def upright(self, mesh: Mesh, source: Path | None = None) -> Mesh:
+        """`mesh` (read from `source`) turned so that its up axis, as `up_axis` names it or the up
+        scorer finds it, is +Y; where the scorer is unsure, the file's Y up is kept."""
+        axis = self.up_axis(source)
         if axis == "auto":
             from rigcli.preprocess.up_scorer import detect_up
 

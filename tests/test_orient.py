@@ -14,6 +14,8 @@ from conftest import RIGGED, requires_shared, rigged_models
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import read_checkpoint, up_path
+from rigcli.pipeline import Rigger
+from rigcli.rig import Mesh
 from rigcli.preprocess.orient import UP_AXES, surface_sample, up_turn
 from rigcli.preprocess.up_scorer import UpScorerConfig, detect_up, load_up_scorer, up_probabilities
 from rigcli.preprocess.up_scorer_net import UpScorerNet, net_probabilities
@@ -62,6 +64,35 @@ def test_the_scorer_finds_the_up_axis_of_artist_models_laid_every_way() -> None:
     assert np.mean(found) >= 0.8, f"{np.mean(found):.1%} of {len(found)}"
 
 
+def test_the_default_up_is_auto_where_the_file_carries_none_and_y_where_its_format_says_so() -> None:
+    assert [Rigger().up_axis(Path(f"model{suffix}")) for suffix in (".obj", ".STL", ".ply", ".off")] == ["auto"] * 4
+    assert [Rigger().up_axis(Path(f"model{suffix}")) for suffix in (".glb", ".gltf", ".FBX")] == ["y"] * 3
+    assert Rigger().up_axis() == "auto"  # a mesh in memory carries no up either
+    assert Rigger(up="auto").up_axis(Path("model.glb")) == "auto" and Rigger(up="z").up_axis(Path("model.obj")) == "z"
+
+
+@pytest.mark.skipif(not up_path().is_file(), reason="no up-axis model is installed")
+def test_auto_turns_a_sure_guess_back_up_and_keeps_the_file_up_where_unsure() -> None:
+    upright = load_mesh(EXAMPLES / "mannequin.obj")
+    rigger = Rigger(up="auto")
+    for axis in ("x", "-z"):
+        assert np.array_equal(rigger.upright(upright.rotated(up_turn(axis).T)).vertices, upright.vertices)
+    box = trimesh.creation.box(extents=(1.0, 2.0, 0.5))  # a shape with no up: the scorer is unsure
+    box = Mesh.from_arrays(box.vertices, box.faces)
+    assert detect_up(rigger.up_scorer, box.vertices, box.faces)[0] != "y"
+    assert np.array_equal(rigger.upright(box).vertices, box.vertices)
+
+
+@requires_shared
+@pytest.mark.slow
+def test_the_default_keeps_every_upright_artist_model_as_it_is() -> None:
+    # So the upright figures cannot move: each mesh goes on into the pipeline untouched.
+    rigger = Rigger()
+    turned = [name for name in rigged_models()
+              if rigger.upright(mesh := load_mesh(RIGGED / f"{name}.obj"), RIGGED / f"{name}.obj") is not mesh]
+    assert not turned
+
+
 def rig(*args: str | Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "rigcli.cli.rig", *map(str, args)],
                           capture_output=True, text=True, timeout=300)
@@ -82,15 +113,16 @@ def test_rig_turns_a_z_up_model_y_up_and_keeps_its_rig_text_in_the_input_frame(t
     write_obj(tmp_path / "upright.obj", upright.vertices, upright.faces)
     write_obj(tmp_path / "z_up.obj", laid, upright.faces)
     runs = {}
-    for source, up in (("upright", "y"), ("z_up", "auto"), ("z_up", "z")):
+    for source, up in (("upright", "y"), ("z_up", "auto"), ("z_up", "z"), ("z_up", None)):
         outputs = (tmp_path / f"{source}_{up}.glb", tmp_path / f"{source}_{up}_rig.txt")
-        result = rig(tmp_path / f"{source}.obj", "-o", outputs[0], "-o", outputs[1], "--up", up,
-                     "--generator", "geometric")
+        result = rig(tmp_path / f"{source}.obj", "-o", outputs[0], "-o", outputs[1], "--generator", "geometric",
+                     *(("--up", up) if up else ()))
         assert result.returncode == 0, result.stderr
-        assert ("up axis: z" in result.stderr) == (up == "auto")
+        assert ("up axis: z" in result.stderr) == (up in ("auto", None))  # an OBJ's default is auto
         runs[source, up] = outputs
-    assert runs["z_up", "auto"][0].read_bytes() == runs["z_up", "z"][0].read_bytes()
-    assert runs["z_up", "auto"][1].read_text() == runs["z_up", "z"][1].read_text()
+    for up in ("auto", None):
+        assert runs["z_up", up][0].read_bytes() == runs["z_up", "z"][0].read_bytes()
+        assert runs["z_up", up][1].read_text() == runs["z_up", "z"][1].read_text()
     # The GLB holds the input's vertices turned Y up by exactly the chosen rotation: the upright ones.
     glb = trimesh.load(runs["z_up", "z"][0], force="mesh", process=False)
     assert np.allclose(glb.vertices, laid @ turn.T, atol=1e-6)
@@ -100,3 +132,17 @@ def test_rig_turns_a_z_up_model_y_up_and_keeps_its_rig_text_in_the_input_frame(t
     assert np.allclose(skeleton.joints, upright_skeleton.joints @ turn, atol=1e-5)
     assert np.array_equal(skeleton.parents, upright_skeleton.parents)
     assert np.allclose(weights.toarray(), upright_weights.toarray())
+
+
+@pytest.mark.slow
+def test_a_gltf_input_stays_y_up_unless_auto_is_asked_for(tmp_path: Path) -> None:
+    upright = load_mesh(EXAMPLES / "mannequin.obj")
+    laid = upright.vertices @ up_turn("z")
+    trimesh.Trimesh(laid, upright.faces, process=False).export(tmp_path / "z_up.glb")
+    for up, written in ((None, laid), ("auto", upright.vertices)):
+        output = tmp_path / f"rigged_{up}.glb"
+        result = rig(tmp_path / "z_up.glb", "-o", output, "--generator", "geometric", *(("--up", up) if up else ()))
+        assert result.returncode == 0, result.stderr
+        assert ("up axis:" in result.stderr) == (up == "auto")
+        glb = trimesh.load(output, force="mesh", process=False)
+        assert np.allclose(glb.vertices, written, atol=1e-5)

@@ -65,7 +65,7 @@ def parse_formats(context: click.Context, parameter: click.Parameter, value: str
 @click.option("--ray", "ray_address", metavar="ADDRESS",
               help="Run the workers on the Ray cluster at ADDRESS ('auto': the one started on this machine).")
 @rigger_options
-def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str, ordering: str,
+def command(in_dir: Path, out_dir: Path, workers: int | None, formats: list[str], up: str | None, ordering: str,
             generator: str, template: str, skeletons: Path | None, recursive: bool, skip_existing: bool, timeout: float | None,
             report: Path | None, ray_address: str | None, motion_path: Path | None) -> int:
     """Rig every mesh file (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) in IN_DIR into OUT_DIR.

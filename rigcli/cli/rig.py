@@ -41,7 +41,7 @@ log = logging.getLogger("rigcli")
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing but errors.")
 @rigger_options
 def command(input_path: Path, outputs: tuple[Path, ...], skeleton: Path | None, skeleton_only: Path | None,
-            up: str, ordering: str, seed: int, generator: str, max_influences: int, demo_animation: bool, naming: str,
+            up: str | None, ordering: str, seed: int, generator: str, max_influences: int, demo_animation: bool, naming: str,
             template: str, preview: Path | None, motion_path: Path | None, quiet: bool) -> int:
     """Make INPUT (OBJ, PLY, STL, OFF, GLB, GLTF, FBX) articulation-ready."""
     # Imported here, not at the top, so that `rig --help` does not wait for numpy, trimesh and torch.

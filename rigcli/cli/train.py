@@ -210,7 +210,8 @@ def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tupl
 @click.argument("checkpoints", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.argument("output", type=click.Path(path_type=Path))
 @click.option("--threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
-              help="A selector's keep threshold, chosen on held-out rigs after training.")
+              help="A selector's keep threshold, or the up scorer's confidence below which the file's up is "
+                   "kept, chosen on held-out rigs after training.")
 @click.option("--surface", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="A landmark surface stage's checkpoint, to follow the landmark finders in OUTPUT.")
 def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None, surface: Path | None) -> None:
@@ -224,8 +225,8 @@ def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None,
         state = ensemble(states)
     model_config = dict(state["model_config"])
     if threshold is not None:
-        if model_config["kind"] != "selector":
-            raise click.UsageError(f"--threshold is for a selector, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
+        if model_config["kind"] not in ("selector", "up"):
+            raise click.UsageError(f"--threshold is for a selector or an up scorer, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
         model_config["threshold"] = threshold
     model = state["model"]
     if surface is not None:

@@ -19,7 +19,7 @@ from rigcli.preprocess.orient import TWISTS, UP_AXES, candidate_views, surface_s
 @dataclass
 class UpScorerConfig:
     width: int = 64
-    threshold: float = 0.5  # below this confidence the file's own convention (Y up) is kept
+    threshold: float = 0.5  # below this confidence the file's own up is kept; set at export, on held-out rigs
 
 
 class UpScorer:
