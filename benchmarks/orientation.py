@@ -5,7 +5,8 @@
 
 Every model (all Y up) is turned to each of the six up axes, and once more lying on its side after a
 random turn about its own vertical (its facing changes, so its rig may too). Prints the scorer's
-accuracy per axis, its misses, and its time a mesh. With `--quality` it also rigs: where the axis is
+accuracy per axis, its misses, what `rig` does with its guesses at several confidence thresholds (the
+file's Y up kept below), and its time a mesh. With `--quality` it also rigs: where the axis is
 found, the turned-back mesh is the upright one bit for bit (checked), so its rig is the upright rig;
 the misses and the side-lying turns are rigged again, and CD-J2J (default skeleton) and skinning L1
 (the artist's skeleton, the default skinning) are compared with the upright figures.
@@ -113,14 +114,14 @@ def main() -> None:
     console.print(table)
     for miss in misses:
         console.print(f"miss: {miss}")
-    table = Table(title="--up auto as rig runs it: Y up kept below the threshold")
+    table = Table(title=f"--up auto: Y up kept below a threshold (the shipped one, {scorer.config.threshold:.2f}: *)")
     for column in ("threshold", "upright kept", "laid found", "all six", "side"):
         table.add_column(column, justify="right")
-    for threshold in (0.0, 0.5, 0.6, 0.7, 0.8, 0.9):
+    for threshold in sorted({0.0, 0.5, 0.8, 0.9, 0.95, 0.99, scorer.config.threshold}):
         chosen = [(case, axis, guess if confidence >= threshold else "y") for case, axis, guess, confidence in verdicts]
         right = {key: [g == a for c, a, g in chosen if group(c) == key] for key in ("upright", "laid", "side")}
         six = [g == a for c, a, g in chosen if c != "side"]
-        table.add_row(f"{threshold:.1f}", *(f"{np.mean(right[key]):.1%}" for key in ("upright", "laid")),
+        table.add_row(f"{threshold:.2f}" + "*" * (threshold == scorer.config.threshold), *(f"{np.mean(right[key]):.1%}" for key in ("upright", "laid")),
                       f"{np.mean(six):.1%}", f"{np.mean(right['side']):.1%}")
     console.print(table)
     console.print(f"time a mesh: median {1000 * np.median(seconds):.0f} ms, slowest {1000 * max(seconds):.0f} ms")
