@@ -226,7 +226,7 @@ class Worker:
             if self.settings.generate and self.rigger.template != "none":
                 self.rigger.joint_selector
                 self.rigger.landmark_finder
-            if self.rigger.up in ("auto", None):  # None: auto for the inputs that carry no up axis
+            if self.rigger.up_axis() == "auto":  # for any input that carries no up axis
                 self.rigger.up_scorer
         except ModelMissing as error:
             return Unavailable(str(error))

@@ -96,10 +96,12 @@ class Rigger:
 
     def up_axis(self, source: Path | None = None) -> str:
         """The up setting for the input file `source` (None: a mesh in memory): `up`, or where it is
-        None, Y for the formats that are Y up by definition and "auto" for those that carry no up."""
+        None, "auto" for the inputs that carry no up axis, and Y for the formats that are Y up by
+        definition or where no up-axis model is installed (the file's convention, as before one was)."""
         if self.up is not None:
             return self.up
-        return "y" if source is not None and source.name.lower().endswith(Y_UP_EXTENSIONS) else "auto"
+        y_up = source is not None and source.name.lower().endswith(Y_UP_EXTENSIONS)
+        return "y" if y_up or not up_path().is_file() else "auto"
 
     def upright(self, mesh: Mesh, source: Path | None = None) -> Mesh:
         """`mesh` (read from `source`) turned so that its up axis, as `up_axis` names it or the up
@@ -108,12 +110,14 @@ class Rigger:
         if axis == "auto":
             from rigcli.preprocess.up_scorer import detect_up
 
-            axis, confidence = detect_up(self.up_scorer, mesh.vertices, mesh.faces, self.seed)
-            if confidence < self.up_scorer.config.threshold:
-                log.info("up axis: unsure (%s at %.2f), so the file's Y up is kept", axis, confidence)
-                axis = "y"
+            guess, confidence = detect_up(self.up_scorer, mesh.vertices, mesh.faces, self.seed)
+            axis = guess if confidence >= self.up_scorer.config.threshold else "y"
+            # Asked for, the verdict is always told; by default only a turn is, the news among Y up files.
+            level = logging.INFO if self.up == "auto" or axis != "y" else logging.DEBUG
+            if axis == guess:
+                log.log(level, "up axis: %s (confidence %.2f)", axis, confidence)
             else:
-                log.info("up axis: %s (confidence %.2f)", axis, confidence)
+                log.log(level, "up axis: unsure (%s at %.2f), so the file's Y up is kept", guess, confidence)
         return mesh if axis == "y" else mesh.rotated(up_turn(axis))
 
     def skeleton(self, mesh: Mesh, given: Skeleton | None = None, prepared: Prepared | None = None) -> Skeleton:

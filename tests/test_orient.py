@@ -10,15 +10,17 @@ import numpy as np
 import pytest
 import trimesh
 
+import rigcli.models
+
 from conftest import RIGGED, requires_shared, rigged_models
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import read_checkpoint, up_path
 from rigcli.pipeline import Rigger
-from rigcli.rig import Mesh
 from rigcli.preprocess.orient import UP_AXES, surface_sample, up_turn
 from rigcli.preprocess.up_scorer import UpScorerConfig, detect_up, load_up_scorer, up_probabilities
 from rigcli.preprocess.up_scorer_net import UpScorerNet, net_probabilities
+from rigcli.rig import Mesh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -64,11 +66,15 @@ def test_the_scorer_finds_the_up_axis_of_artist_models_laid_every_way() -> None:
     assert np.mean(found) >= 0.8, f"{np.mean(found):.1%} of {len(found)}"
 
 
-def test_the_default_up_is_auto_where_the_file_carries_none_and_y_where_its_format_says_so() -> None:
+@pytest.mark.skipif(not up_path().is_file(), reason="no up-axis model is installed")
+def test_the_default_up_is_auto_where_the_file_carries_none_and_y_where_its_format_says_so(monkeypatch) -> None:
     assert [Rigger().up_axis(Path(f"model{suffix}")) for suffix in (".obj", ".STL", ".ply", ".off")] == ["auto"] * 4
     assert [Rigger().up_axis(Path(f"model{suffix}")) for suffix in (".glb", ".gltf", ".FBX")] == ["y"] * 3
     assert Rigger().up_axis() == "auto"  # a mesh in memory carries no up either
     assert Rigger(up="auto").up_axis(Path("model.glb")) == "auto" and Rigger(up="z").up_axis(Path("model.obj")) == "z"
+    # Without the model the default is the file's Y up, as it was before one shipped; asked for, it is missed.
+    monkeypatch.setattr(rigcli.models, "models_folder", lambda: Path("/nowhere"))
+    assert Rigger().up_axis(Path("model.obj")) == "y" and Rigger(up="auto").up_axis(Path("model.obj")) == "auto"
 
 
 @pytest.mark.skipif(not up_path().is_file(), reason="no up-axis model is installed")
