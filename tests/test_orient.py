@@ -152,3 +152,16 @@ def test_a_gltf_input_stays_y_up_unless_auto_is_asked_for(tmp_path: Path) -> Non
         assert ("up axis:" in result.stderr) == (up == "auto")
         glb = trimesh.load(output, force="mesh", process=False)
         assert np.allclose(glb.vertices, written, atol=1e-5)
+
+
+@pytest.mark.skipif(not up_path().is_file(), reason="no up-axis model is installed")
+def test_export_sets_the_up_scorers_threshold_and_keeps_its_weights(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from rigcli.cli.train import command as train_command
+
+    result = CliRunner().invoke(train_command, ["export", str(up_path()), str(tmp_path / "up.pt"), "--threshold", "0.7"])
+    assert result.exit_code == 0, result.output
+    shipped, exported = load_up_scorer(up_path()), load_up_scorer(tmp_path / "up.pt")
+    assert exported.config.threshold == 0.7
+    assert all(np.array_equal(exported.weights[name], weights) for name, weights in shipped.weights.items())
