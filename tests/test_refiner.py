@@ -18,7 +18,7 @@ from rigcli.skinning.refine import (CANDIDATES, FLOOR, Refiner, RefinerConfig, c
                                    context_features, load_refiner, on_bones)
 from rigcli.skinning.refiner_net import RefinerNet
 from rigcli.rig import Skeleton, top_k_weights
-from test_skinning_prior import box, two_fingers
+from test_skinning_prior import two_fingers, with_ring
 
 
 def random_refiner(seed: int = 0) -> RefinerNet:
@@ -78,9 +78,7 @@ def test_a_skeleton_of_fewer_bones_than_candidates_keeps_each_bones_weight() -> 
 
 def test_the_second_pass_reads_how_the_first_weighted_each_part_on_its_own() -> None:
     vertices, faces, skeleton = two_fingers()
-    # A ring beside the palm, apart from the hand: a part of its own.
-    ring = box([0.5, 0.0, 0.0], [0.7, 0.2, 0.4])
-    vertices, faces = np.concatenate([vertices, ring.vertices]), np.concatenate([faces, ring.faces + len(vertices)])
+    vertices, faces = with_ring(vertices, faces)
     surface, candidates, features, real = candidates_of(vertices, faces, skeleton)
     assert np.bincount(surface.parts).tolist() == [len(surface.vertices) - 8, 8]
     first = candidate_shares(features[..., 1], real, 0)

@@ -34,19 +34,63 @@ def two_fingers() -> tuple[np.ndarray, np.ndarray, Skeleton]:
     return vertices, faces, skeleton
 
 
+def with_ring(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh and a ring beside `two_fingers`' palm, apart from the hand: a part of its own."""
+    ring = box([0.5, 0.0, 0.0], [0.7, 0.2, 0.4])
+    return np.concatenate([vertices, ring.vertices]), np.concatenate([faces, ring.faces + len(vertices)])
+
+
 def test_a_finger_is_not_bound_to_the_bone_of_the_finger_beside_it() -> None:
     vertices, faces, skeleton = two_fingers()
     thick = (vertices[:, 0] < -0.1 + 1e-9) & (vertices[:, 1] > 0.5)
     weights = skinning_prior(vertices, faces, skeleton)
     assert (weights[thick][:, 3:] == 0).all()
-    # Seeing through everything (a solid that fills the grid), the thin finger's bones reach across.
+    # With a ring beside the palm the hand has many parts, where the solid decides what a vertex
+    # sees: seeing through everything (a solid that fills the grid), the thin finger's bones reach across.
+    vertices, faces = with_ring(vertices, faces)
+    thick = np.concatenate([thick, np.zeros(len(vertices) - len(thick), bool)])
+    assert (skinning_prior(vertices, faces, skeleton)[thick][:, 3:] == 0).all()
     occupancy, origin, pitch = solid_voxels(vertices, faces, RESOLUTION)
     blind = skinning_prior(vertices, faces, skeleton, (np.ones_like(occupancy), origin, pitch))
     assert (blind[thick][:, 3:].sum(axis=1) > 0).sum() > 500
 
 
+def one_piece_hand(gap: float) -> tuple[np.ndarray, np.ndarray, Skeleton]:
+    """`two_fingers`' hand as one closed surface, its fingers `gap` apart, each with a bone along its
+    middle: the thick finger's prism of cells joined to the thin one's through the palm."""
+    xs, ys, zs = [-1.2, 0.1 - gap, 0.1, 0.3], [0.0, 0.4, 3.0], [0.0, 0.4]
+    filled = {(0, 0), (1, 0), (2, 0), (0, 1), (2, 1)}  # (1, 1) is the gap between the fingers
+    corner = lambda i, j, k: (i * len(ys) + j) * len(zs) + k
+    quads = []
+    for i, j in filled:
+        quads += [[corner(i, j, k), corner(i + 1, j, k), corner(i + 1, j + 1, k), corner(i, j + 1, k)] for k in (0, 1)]
+        sides = {(-1, 0): ((i, j), (i, j + 1)), (1, 0): ((i + 1, j), (i + 1, j + 1)),
+                 (0, -1): ((i, j), (i + 1, j)), (0, 1): ((i, j + 1), (i + 1, j + 1))}
+        quads += [[corner(*a, 0), corner(*b, 0), corner(*b, 1), corner(*a, 1)]
+                  for (di, dj), (a, b) in sides.items() if (i + di, j + dj) not in filled]
+    mesh = trimesh.Trimesh([[x, y, z] for x in xs for y in ys for z in zs],
+                           [[q[0], q[1], q[2]] for q in quads] + [[q[0], q[2], q[3]] for q in quads])
+    trimesh.repair.fix_normals(mesh)
+    vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.1)
+    joints = [[-0.4, 0.2, 0.2], [-0.55, 0.6, 0.2], [-0.55, 2.8, 0.2], [0.2, 0.6, 0.2], [0.2, 2.8, 0.2]]
+    names = ["palm", "thick", "thick_tip", "thin", "thin_tip"]
+    return vertices, faces, Skeleton(np.array(joints), np.array([-1, 0, 1, 0, 3]), names)
+
+
+def test_on_one_closed_surface_a_finger_is_not_bound_across_a_gap_narrower_than_the_solid_sees() -> None:
+    # The fingers are 0.03 apart, less than one of the solid's voxels (3 / 64): the solid joins
+    # them, the rays see the thin finger's front in the way.
+    vertices, faces, skeleton = one_piece_hand(0.03)
+    assert trimesh.Trimesh(vertices, faces).body_count == 1
+    thick = (vertices[:, 0] < 0.07) & (vertices[:, 1] > 0.5) & (vertices[:, 1] < 2.9)
+    weights = skinning_prior(vertices, faces, skeleton)
+    # Measured: 1% bound to the thin finger's bones (by the solid, as for a hand of many parts: 29%).
+    assert (weights[thick][:, 3:].sum(axis=1) > 0).mean() < 0.03
+
+
 def test_a_precomputed_solid_gives_the_same_weights() -> None:
     vertices, faces, skeleton = two_fingers()
+    vertices, faces = with_ring(vertices, faces)
     solid = solid_voxels(vertices, faces, RESOLUTION)
     np.testing.assert_array_equal(skinning_prior(vertices, faces, skeleton, solid),
                                   skinning_prior(vertices, faces, skeleton))

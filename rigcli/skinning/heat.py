@@ -1,8 +1,9 @@
 """The skinning prior: bone heat (Baran and Popovic 2007), as Blender's Automatic Weights does it.
 
 Each vertex is bound to its nearest bone, if it can see that bone: the straight segment from the
-vertex to the bone stays inside the solid or, as Blender casts it, enters the surface through no
-triangle's front, so a leg is not bound to the other leg's bone however close they stand. The
+vertex to the bone enters the surface through no triangle's front, as Blender casts it, or, on a
+mesh of many parts, stays inside the solid; so a leg is not bound to the other leg's bone however
+close they stand. The
 bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a vertex that sees
 no bone holds to nothing and takes its neighbours' blend. The Laplacian is `robust_laplacian`'s,
 which stays well behaved on the non-manifold, many-part meshes artists make.
@@ -98,11 +99,15 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: 
     closest = distances.min(axis=1)
     nearest = distances <= closest[:, None] * (1 + TIE)
     vertex, bone = np.nonzero(nearest)
-    occupancy, origin, pitch = solid_voxels(*surface.mesh, RESOLUTION) if solid is None else solid
     starts, ends = welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone])
-    # The solid sees past the surface's small folds and inner shells, the rays past the bones that
-    # poke out of it; each finds bones the other misses.
-    seen = inside(starts, ends, occupancy, cube.apply(origin), pitch * cube.scale)
+    # A mesh of one part is one closed skin, which the rays see exactly where the solid, a voxel
+    # thicker, joins what lies close (a leg to the other). Many parts overlap in shells that hide
+    # bones from the rays: there the solid sees past them, the rays past the bones that poke out of
+    # it, and each finds bones the other misses.
+    seen = np.zeros(len(vertex), bool)
+    if surface.parts.max(initial=0) > 0:
+        occupancy, origin, pitch = solid_voxels(*surface.mesh, RESOLUTION) if solid is None else solid
+        seen = inside(starts, ends, occupancy, cube.apply(origin), pitch * cube.scale)
     if not seen.all():
         seen[~seen] = unentered(starts[~seen], ends[~seen], welded, corners)
     sources = np.zeros_like(nearest)
