@@ -3,10 +3,10 @@
 Each vertex is bound to its nearest bone, if it can see that bone: the straight segment from the
 vertex to the bone enters the surface through no triangle's front, as Blender casts it, or, on a
 mesh of many parts, stays inside the solid; so a leg is not bound to the other leg's bone however
-close they stand. The
-bindings are blended over the surface by the heat equilibrium `(L + H) w = H p`; a vertex that sees
-no bone holds to nothing and takes its neighbours' blend. The Laplacian is `robust_laplacian`'s,
-which stays well behaved on the non-manifold, many-part meshes artists make.
+close they stand. The bindings are blended over the surface by the heat equilibrium
+`(L + H) w = H p`; a vertex that sees no bone holds to nothing and takes its neighbours' blend.
+The Laplacian is `robust_laplacian`'s, which stays well behaved on the non-manifold, many-part
+meshes artists make.
 """
 
 from __future__ import annotations
@@ -100,8 +100,8 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: 
     nearest = distances <= closest[:, None] * (1 + TIE)
     vertex, bone = np.nonzero(nearest)
     starts, ends = welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone])
-    # A mesh of one part is one closed skin, which the rays see exactly where the solid, a voxel
-    # thicker, joins what lies close (a leg to the other). Many parts overlap in shells that hide
+    # A mesh of one part is one skin, which the rays see exactly, where the solid, a voxel thicker
+    # than the surface, joins what lies close (a finger to the one beside it). Many parts overlap in shells that hide
     # bones from the rays: there the solid sees past them, the rays past the bones that poke out of
     # it, and each finds bones the other misses.
     seen = np.zeros(len(vertex), bool)
