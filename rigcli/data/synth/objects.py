@@ -134,6 +134,13 @@ def linkage(
     return joints
 
 
+def stand(builder: SkeletonBuilder, shapes: list[Shape], radius: float, half: float, bevel: float) -> int:
+    """The root joint, `base`: a disc of `radius`, `half` half-thick, lying on the floor, that it owns."""
+    root = builder.add("base", None, UP * half, radius)
+    shapes.append(Disc(root, UP * half, UP, radius, half, bevel))
+    return root
+
+
 def zigzag(start: np.ndarray, tilts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """`start` and the ends of segments of `lengths`, each tilted `tilts` radians from vertical
     toward +Z: the pivots of an arm reaching forward."""
@@ -319,8 +326,7 @@ def sample_lamp(rng: np.random.Generator) -> Draft:
     width, depth = size * rng.uniform(0.035, 0.06), size * rng.uniform(0.03, 0.05)
     base_radius, base_half = size * rng.uniform(0.12, 0.2), size * rng.uniform(0.02, 0.035)
     builder, shapes = SkeletonBuilder(), []
-    root = builder.add("base", None, UP * base_half, base_radius)
-    shapes.append(Disc(root, UP * base_half, UP, base_radius, base_half, 0.5 * base_half))
+    root = stand(builder, shapes, base_radius, base_half, 0.5 * base_half)
     segments = int(rng.integers(2, 4))
     # Tilts from vertical toward +Z: up and a little back, then forward, then down toward the desk.
     tilts = np.array([rng.uniform(-0.5, 0.3), rng.uniform(0.7, 1.6), rng.uniform(1.3, 2.3)])[:segments]
@@ -340,8 +346,7 @@ def sample_robot_arm(rng: np.random.Generator) -> Draft:
     width, depth = reach * rng.uniform(0.07, 0.11), reach * rng.uniform(0.06, 0.09)
     base_radius, base_half = reach * rng.uniform(0.14, 0.22), reach * rng.uniform(0.025, 0.04)
     builder, shapes = SkeletonBuilder(), []
-    root = builder.add("base", None, UP * base_half, base_radius)
-    shapes.append(Disc(root, UP * base_half, UP, base_radius, base_half, 0.4 * base_half))
+    root = stand(builder, shapes, base_radius, base_half, 0.4 * base_half)
     table = UP * (2 * base_half + base_half)
     turntable = builder.add("turntable", root, table, base_radius * 0.7)
     shapes.append(Disc(turntable, table, UP, base_radius * 0.7, base_half, 0.4 * base_half))
