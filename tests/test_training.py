@@ -119,3 +119,19 @@ def test_each_torchrun_rank_binds_its_own_gpu(monkeypatch) -> None:
     assert rank_device("cpu") == "cpu" and bound == ["cuda:3"]
     monkeypatch.delenv("LOCAL_RANK")
     assert rank_device("cuda:1") == "cuda:1"
+
+
+@pytest.mark.parametrize(
+    ("trainer", "data"),
+    [("selector", "dataset shards"), ("root", "NAME_rig.txt"), ("keep", "NAME_rig.txt"), ("refiner", "NAME_rig.txt"),
+     ("landmarks", "MANIFEST.tsv"), ("landmark-surface", "MANIFEST.tsv"), ("up", "upright OBJs")],
+)
+def test_each_trainer_says_what_its_data_folder_holds(trainer: str, data: str) -> None:
+    from click.testing import CliRunner
+
+    from rigcli.cli.train import command
+
+    result = CliRunner().invoke(command, [trainer, "--help"], terminal_width=1000)
+    assert result.exit_code == 0
+    line = next(line for line in result.output.splitlines() if "--data" in line)
+    assert data in line

@@ -1,4 +1,5 @@
-"""`rig-train selector|keep|root|landmarks|landmark-surface|up|refiner --data DIR`: train a model on dataset shards; `rig-train export` ships one.
+"""`rig-train selector|keep|root|landmarks|landmark-surface|up|refiner --data DIR`: train a model (the selector
+on dataset shards, the others on folders of meshes and rigs); `rig-train export` ships one.
 
 Runs on one process by default; `torchrun --nproc_per_node N -m rigcli.cli.train selector ...`
 trains with DistributedDataParallel on N GPUs or processes.
@@ -26,10 +27,18 @@ from rigcli.training import TrainConfig
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
 
 
-def training_options(batch_size: int) -> Callable[[Callable], Callable]:
-    """The options every trainer takes: data, device, the `TrainConfig` schedule, exclusions, seed."""
+# What each trainer's --data holds: only the selector trains on shards.
+SHARDS = "Folder of dataset shards (rig-data build)."
+ARTIST_RIGS = "Folder of artist rigs, NAME.obj + NAME_rig.txt (../shared/data/train)."
+HUMANOIDS = "Folder of artist rigs, NAME.obj + NAME_rig.txt, with a MANIFEST.tsv that says which are humanoids."
+UPRIGHT = "Folder of upright OBJs (../shared/data/train)."
+
+
+def training_options(batch_size: int, data: str) -> Callable[[Callable], Callable]:
+    """The options every trainer takes: data (`data` says what it holds), device, the `TrainConfig`
+    schedule, exclusions, seed."""
     options = [
-        click.option("--data", required=True, type=FOLDER, help="Folder of dataset shards (rig-data build)."),
+        click.option("--data", required=True, type=FOLDER, help=data),
         click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1, ..."),
         click.option("--steps", default=TrainConfig.steps, show_default=True),
         click.option("--batch-size", default=batch_size, show_default=True),
@@ -40,11 +49,16 @@ def training_options(batch_size: int) -> Callable[[Callable], Callable]:
         click.option("--bf16/--no-bf16", default=None,
                      help="bfloat16 autocast [default: on where the device computes it natively]."),
         click.option("--exclude-prefix", multiple=True,
-                     help="Leave out samples whose id starts with this (e.g. mt_ for Minetest's pivot-star rigs)."),
+                     help="Leave out the samples or rigs whose name starts with this (e.g. mt_ for Minetest's pivot-star rigs)."),
         click.option("--seed", default=0, show_default=True),
         click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
                      help="Start from this checkpoint's weights and sizes (fresh optimizer and schedule)."),
     ]
+    return stacked(options)
+
+
+def stacked(options: list[Callable[[Callable], Callable]]) -> Callable[[Callable], Callable]:
+    """One decorator that adds `options` to a command in the order listed (click shows them so)."""
 
     def decorate(command: Callable) -> Callable:
         for option in reversed(options):
@@ -66,7 +80,7 @@ def command() -> None:
 
 
 @command.command()
-@training_options(batch_size=32)
+@training_options(batch_size=32, data=SHARDS)
 @run_folder("runs/selector", "the cached curve skeletons")
 @click.option("--validation-percent", default=20, show_default=True,
               help="Source models held out (with their posed copies) to validate on.")
@@ -94,13 +108,7 @@ def head_options(default_hidden: int) -> Callable[[Callable], Callable]:
                      help="Rigs held out to validate on, as the selector's."),
         click.option("--hidden", default=default_hidden, show_default=True),
     ]
-
-    def decorate(command: Callable) -> Callable:
-        for option in reversed(options):
-            command = option(command)
-        return command
-
-    return decorate
+    return stacked(options)
 
 
 def head_setup(config_class: type, kind: str, selector: Path | None, init: Path | None, hidden: int):
@@ -115,7 +123,7 @@ def head_setup(config_class: type, kind: str, selector: Path | None, init: Path 
 
 
 @command.command()
-@training_options(batch_size=32)
+@training_options(batch_size=32, data=ARTIST_RIGS)
 @run_folder("runs/root", "the cached examples")
 @head_options(RootConfig.hidden)
 def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int, validation_percent: int,
@@ -129,7 +137,7 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
 
 
 @command.command()
-@training_options(batch_size=32)
+@training_options(batch_size=32, data=HUMANOIDS)
 @run_folder("runs/landmarks", "the cached examples and procedural humanoids")
 @head_options(LandmarkConfig.hidden)
 @click.option("--synth", default=0, show_default=True, help="Procedural humanoids added, and as many other procedural models.")
@@ -144,7 +152,7 @@ def landmarks(data: Path, out: Path, device: str, selector: Path | None, hidden:
 
 
 @command.command(name="landmark-surface")
-@training_options(batch_size=128)
+@training_options(batch_size=128, data=HUMANOIDS)
 @run_folder("runs/landmark_surface", "the cached bodies (surface samples and landmarks)")
 @click.option("--validation-percent", default=20, show_default=True, help="Artists' humanoids held out, as the selector's.")
 @click.option("--synth", default=200, show_default=True, help="Procedural humanoids added.")
@@ -159,7 +167,7 @@ def landmark_surface(data: Path, out: Path, device: str, validation_percent: int
 
 
 @command.command()
-@training_options(batch_size=32)
+@training_options(batch_size=32, data=ARTIST_RIGS)
 @run_folder("runs/keep", "the cached examples and the selector with the new head (selector.pt)")
 @click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="The joint selector whose last layer it retrains [default: the shipped one].")
@@ -177,7 +185,7 @@ def keep(data: Path, out: Path, device: str, selector: Path | None, validation_p
 
 
 @command.command()
-@training_options(batch_size=16)
+@training_options(batch_size=16, data=UPRIGHT)
 @run_folder("runs/up", "the cached surface samples")
 @click.option("--synth", default=400, show_default=True, help="Procedural models added, placed upright.")
 @click.option("--width", default=UpScorerConfig.width, show_default=True)
@@ -193,7 +201,7 @@ def up(data: Path, out: Path, device: str, synth: int, width: int, exclude_prefi
 
 
 @command.command()
-@training_options(batch_size=4096)
+@training_options(batch_size=4096, data=ARTIST_RIGS)
 @run_folder("runs/refiner", "the cached candidate features")
 @click.option("--width", default=RefinerConfig.width, show_default=True)
 def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tuple[str, ...], init: Path | None,
