@@ -13,11 +13,13 @@ from collections.abc import Iterator
 
 # Read once by OpenMP (torch), OpenBLAS and MKL when a process imports them.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+# What one worker may need: its models loaded and a large mesh being rigged.
+WORKER_GIB = 2.0
 
 
-def thread_variables(threads: int = 1) -> dict[str, str]:
-    """The environment that holds a process's OpenMP, BLAS and torch pools to `threads` threads."""
-    return dict.fromkeys(THREAD_VARIABLES, str(threads))
+def thread_variables() -> dict[str, str]:
+    """The environment that holds a process's OpenMP, BLAS and torch pools to one thread."""
+    return dict.fromkeys(THREAD_VARIABLES, "1")
 
 
 def use_one_thread() -> None:
@@ -31,13 +33,13 @@ def cpu_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def default_workers(per_worker_gib: float = 2.0) -> int:
+def default_workers() -> int:
     """Worker processes a batch can run side by side here: one a core, as many as the memory
-    available now holds at `per_worker_gib` each (a worker with its models rigging a large mesh)."""
+    available now holds at `WORKER_GIB` each."""
     available = available_gib()
     if available is None:
         return cpu_count()
-    return max(1, min(cpu_count(), int(available // per_worker_gib)))
+    return max(1, min(cpu_count(), int(available // WORKER_GIB)))
 
 
 def available_gib() -> float | None:

@@ -296,7 +296,7 @@ def run_jobs(work: Callable[[Job], JobResult], jobs: list[Job], workers: int) ->
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         # Spawned workers inherit the environment when `map` submits the jobs and starts them; one
         # thread each keeps W workers to W cores.
-        with environment(thread_variables(1)):
+        with environment(thread_variables()):
             results = pool.map(work, jobs)
         yield from results
 

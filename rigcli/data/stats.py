@@ -45,8 +45,8 @@ def histogram(values: np.ndarray, width: int = 10) -> list[tuple[int, int, int]]
     return [(int(a), int(a) + width - 1, int(c)) for a, c in zip(edges[: last + 1], counts[: last + 1])]
 
 
-def histogram_png(bins: list[tuple[int, int, int]], path: str | os.PathLike, label: str = "bones") -> None:
-    """Save the bins as a bar chart (counts above the bars, ranges below), drawn with PIL."""
+def histogram_png(bins: list[tuple[int, int, int]], path: str | os.PathLike) -> None:
+    """Save the bone-count bins as a bar chart (counts above the bars, ranges below), drawn with PIL."""
     bar, gap, margin, height = 44, 8, 40, 300
     image = PIL.Image.new("RGB", (2 * margin + len(bins) * (bar + gap), height + 3 * margin), "white")
     draw = PIL.ImageDraw.Draw(image)
@@ -58,6 +58,6 @@ def histogram_png(bins: list[tuple[int, int, int]], path: str | os.PathLike, lab
         draw.text((left + bar / 2, base - height * count / top - 4), str(count), fill="black", anchor="md")
         draw.text((left + bar / 2, base + 6), f"{first}-{last}", fill="black", anchor="ma")
     draw.line([margin, base, image.width - margin, base], fill="black")
-    draw.text((image.width / 2, base + margin), f"{label} per model ({sum(c for _, _, c in bins)} models)",
+    draw.text((image.width / 2, base + margin), f"bones per model ({sum(c for _, _, c in bins)} models)",
               fill="black", anchor="ma")
     image.save(path)
