@@ -179,7 +179,7 @@ def train_steps(model, model_config, batch, validate, config, out, device, objec
 def native_bf16(device: str) -> bool:
     """Whether bfloat16 is fast on `device`: a CUDA GPU that supports it, or a CPU with AVX512-BF16 or AMX.
 
-    Elsewhere (AVX2 CPUs) bf16 is emulated, and the skinning denoiser trains several times slower with it.
+    Elsewhere (AVX2 CPUs) bf16 is emulated, and a model trains slower with it than without.
     """
     if torch.device(device).type == "cuda":
         return torch.cuda.is_bf16_supported()
