@@ -196,11 +196,11 @@ class RayPool:
         self.ray.shutdown()
 
 
-def check_reachable(address: str, timeout: float = 10) -> None:
+def check_reachable(address: str) -> None:
     """Raise `OSError` when nothing listens at a HOST:PORT address: `ray.init` would wait for minutes."""
     host, _, port = address.split("://")[-1].rpartition(":")  # also ray://HOST:PORT
     if host and port.isdigit():
-        socket.create_connection((host, int(port)), timeout=timeout).close()
+        socket.create_connection((host, int(port)), timeout=10).close()
 
 
 def first_line(error: BaseException) -> str:

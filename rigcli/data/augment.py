@@ -20,10 +20,10 @@ MAX_ANGLE_DEGREES = 35.0
 TWIST = 0.25
 
 
-def pose_rig(rig: Rig, rng: np.random.Generator, max_angle_degrees: float = MAX_ANGLE_DEGREES) -> Rig:
+def pose_rig(rig: Rig, rng: np.random.Generator) -> Rig:
     """The rig in a random plausible pose, taken as its new rest pose: vertices and joints moved, weights kept."""
     skeleton = rig.skeleton
-    transforms = pose_transforms(skeleton, plausible_pose(rig, rng, max_angle_degrees))
+    transforms = pose_transforms(skeleton, plausible_pose(rig, rng))
     vertices = linear_blend_skinning(rig.mesh.vertices, rig.weights, transforms)
     # A joint turns about itself, so it is moved by its parent's chain alone: its own transform does that.
     joints = np.einsum("jab,jb->ja", transforms[:, :3, :3], skeleton.joints) + transforms[:, :3, 3]
@@ -31,11 +31,11 @@ def pose_rig(rig: Rig, rng: np.random.Generator, max_angle_degrees: float = MAX_
     return Rig(mesh, Skeleton(joints, skeleton.parents, skeleton.names), rig.weights)
 
 
-def plausible_pose(rig: Rig, rng: np.random.Generator, max_angle_degrees: float) -> np.ndarray:
+def plausible_pose(rig: Rig, rng: np.random.Generator) -> np.ndarray:
     """Local rotations `(J,3,3)`: `random_pose`'s, damped where a joint carries much of the mesh
     (a spine turning 35 degrees is a contortion, a wrist is not) and mostly bending across the bone."""
     skeleton = rig.skeleton
-    rotvecs = Rotation.from_matrix(random_pose(skeleton, rng, max_angle_degrees)).as_rotvec()
+    rotvecs = Rotation.from_matrix(random_pose(skeleton, rng, MAX_ANGLE_DEGREES)).as_rotvec()
     axes = bone_directions(skeleton)
     twist = np.sum(rotvecs * axes, axis=1, keepdims=True) * axes
     rotvecs = rotvecs - (1.0 - TWIST) * twist

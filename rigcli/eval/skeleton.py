@@ -34,9 +34,9 @@ def cd_j2b(pred: Skeleton, gt: Skeleton) -> float:
     return float(forward + backward) / 2
 
 
-def cd_b2b(pred: Skeleton, gt: Skeleton, spacing: float = BONE_SAMPLE_SPACING) -> float:
-    """Chamfer distance between points sampled along the bones every `spacing` (or closer)."""
-    return chamfer(sample_bones(pred, spacing), sample_bones(gt, spacing))
+def cd_b2b(pred: Skeleton, gt: Skeleton) -> float:
+    """Chamfer distance between points sampled along the bones every `BONE_SAMPLE_SPACING` (or closer)."""
+    return chamfer(sample_bones(pred, BONE_SAMPLE_SPACING), sample_bones(gt, BONE_SAMPLE_SPACING))
 
 
 def skeleton_metrics(pred: Skeleton, gt: Skeleton, cube: UnitCube) -> dict[str, float]:

@@ -18,14 +18,14 @@ Weights = np.ndarray | scipy.sparse.spmatrix
 
 # RigNet counts a joint as influencing a vertex above this weight.
 INFLUENCE_THRESHOLD = 1e-4
+# Random poses the deformation error averages over, from a fixed seed so that scores compare.
+DEFORMATION_POSES = 10
 
 
-def influence_precision_recall(
-    pred: Weights, gt: Weights, threshold: float = INFLUENCE_THRESHOLD
-) -> tuple[float, float]:
+def influence_precision_recall(pred: Weights, gt: Weights) -> tuple[float, float]:
     """Mean over vertices of the precision and recall of the predicted influence set."""
     pred, gt = dense_pair(pred, gt)
-    predicted, actual = pred > threshold, gt > threshold
+    predicted, actual = pred > INFLUENCE_THRESHOLD, gt > INFLUENCE_THRESHOLD
     hits = (predicted & actual).sum(axis=1)
     # A vertex with an empty set scores 0 instead of dividing by zero.
     precision = hits / np.maximum(predicted.sum(axis=1), 1)
@@ -39,19 +39,12 @@ def average_l1(pred: Weights, gt: Weights) -> float:
     return float(np.abs(pred - gt).sum(axis=1).mean())
 
 
-def deformation_error(
-    pred: Weights,
-    gt: Weights,
-    skeleton: Skeleton,
-    vertices: np.ndarray,
-    poses: int = 10,
-    seed: int = 0,
-) -> float:
+def deformation_error(pred: Weights, gt: Weights, skeleton: Skeleton, vertices: np.ndarray) -> float:
     """Mean distance between vertices posed with `pred` and with `gt` weights, over random poses."""
     pred, gt = dense_pair(pred, gt)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(0)
     errors = []
-    for _ in range(poses):
+    for _ in range(DEFORMATION_POSES):
         transforms = pose_transforms(skeleton, random_pose(skeleton, rng))
         posed_pred = linear_blend_skinning(vertices, pred, transforms)
         posed_gt = linear_blend_skinning(vertices, gt, transforms)
@@ -65,8 +58,6 @@ def skinning_metrics(
     skeleton: Skeleton,
     vertices: np.ndarray,
     cube: UnitCube,
-    poses: int = 10,
-    seed: int = 0,
 ) -> dict[str, float]:
     """Precision and recall (percent), average L1, and deformation error in `cube`'s units,
     for weights on the ground-truth `skeleton` and mesh `vertices`."""
@@ -76,9 +67,7 @@ def skinning_metrics(
         "precision": 100 * precision,
         "recall": 100 * recall,
         "avg_l1": average_l1(pred, gt),
-        "deformation": deformation_error(
-            pred, gt, cube.apply_skeleton(skeleton), cube.apply(vertices), poses, seed
-        ),
+        "deformation": deformation_error(pred, gt, cube.apply_skeleton(skeleton), cube.apply(vertices)),
     }
 
 

@@ -14,6 +14,8 @@ from rigcli.rig import Skeleton
 
 # The line kinds that hold names, with their word count: more words means a name with a space.
 NAME_WORDS = {"joints": 5, "root": 2, "hier": 3}
+# Weights at or below this are not written: a vertex lists the joints that move it.
+SMALLEST_WEIGHT = 1e-6
 
 
 def read_rignet(
@@ -120,9 +122,8 @@ def write_rignet(
     path: str | os.PathLike,
     skeleton: Skeleton,
     weights: np.ndarray | scipy.sparse.spmatrix | None = None,
-    threshold: float = 1e-6,
 ) -> None:
-    """Write the skeleton (and weights above `threshold`) atomically in RigNet's format.
+    """Write the skeleton (and weights above `SMALLEST_WEIGHT`) atomically in RigNet's format.
 
     Joint coordinates are written as the shortest decimals that read back to the same floats, so a
     model of any size round-trips exactly.
@@ -138,7 +139,7 @@ def write_rignet(
             pairs = [
                 f"{skeleton.names[j]} {w:.6f}"
                 for j, w in zip(weights.indices[start:end], weights.data[start:end])
-                if w > threshold
+                if w > SMALLEST_WEIGHT
             ]
             lines.append(f"skin {vertex} " + " ".join(pairs))
     with atomic_output(path) as temporary:

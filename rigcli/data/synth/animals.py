@@ -141,16 +141,12 @@ def horn(
     ]
 
 
-def spikes(
-    builder: SkeletonBuilder, joints: list[int], height: float, direction: np.ndarray = UP
-) -> list[Shape]:
-    """A ridge of spikes, one on each of `joints`, standing out of the body along `direction`."""
+def spikes(builder: SkeletonBuilder, joints: list[int], height: float) -> list[Shape]:
+    """A ridge of spikes, one on each of `joints`, standing up out of the body."""
     shapes = []
     for joint in joints:
-        base = builder.positions[joint] + direction * 0.6 * builder.radii[joint]
-        shapes.append(
-            cone(joint, base, direction, height * builder.radii[joint], 0.35 * builder.radii[joint])
-        )
+        base = builder.positions[joint] + UP * 0.6 * builder.radii[joint]
+        shapes.append(cone(joint, base, UP, height * builder.radii[joint], 0.35 * builder.radii[joint]))
     return shapes
 
 
