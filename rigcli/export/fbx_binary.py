@@ -26,7 +26,7 @@ FOOTER_MAGIC = b"\xf8\x5a\x8c\x6a\xde\xf5\xd9\x7e\xec\xe9\x0c\xe3\x75\x8f\x29\x0
 ARRAY_CODES = {np.dtype(np.float64): b"d", np.dtype(np.float32): b"f", np.dtype(np.int64): b"l",
                np.dtype(np.int32): b"i"}
 COMPRESS_ABOVE = 128  # bytes; smaller arrays are stored raw, as Autodesk's FBX Converter does
-ZLIB_LEVEL = 1  # twice as fast as the default level on big meshes, for files a few percent larger
+ZLIB_LEVEL = 1  # the fastest: big meshes write much faster than at the default level, for slightly larger files
 
 
 @dataclass
