@@ -4,7 +4,6 @@ import importlib
 
 # Each name's module, imported on first use: the readers load trimesh, which `rig --help` never needs.
 HOMES = {
-    "SUPPORTED_EXTENSIONS": "mesh",
     "load_mesh": "mesh",
     "Sample": "npz",
     "read_articulation_npz": "npz",
