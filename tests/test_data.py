@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from conftest import RIGGED, TRAIN, requires_shared
 from rigcli.cli.data import command as data_command
-from rigcli.data.augment import plausible_pose, pose_rig
+from rigcli.data.augment import MAX_ANGLE_DEGREES, plausible_pose, pose_rig
 from rigcli.data.build import build_dataset, find_jobs, licence_family
 from rigcli.data.curate import Curation, Rejected, clean_rig, fingerprint
 from rigcli.data.dataset import is_held_out, iter_samples
@@ -100,11 +100,11 @@ def test_posing_moves_the_mesh_rigidly_with_each_joint_and_keeps_the_weights() -
 def test_joints_carrying_more_of_the_body_turn_less() -> None:
     rig = figure()
     rng = np.random.default_rng(0)
-    angles = np.mean([Rotation.from_matrix(plausible_pose(rig, rng, 35.0)).magnitude() for _ in range(50)], axis=0)
+    angles = np.mean([Rotation.from_matrix(plausible_pose(rig, rng)).magnitude() for _ in range(50)], axis=0)
     names = rig.skeleton.names
     assert angles[names.index("hips")] == 0.0
     assert angles[names.index("chest")] < 0.8 * angles[names.index("l_arm2")]
-    assert np.degrees(angles.max()) < 35.0
+    assert np.degrees(angles.max()) < MAX_ANGLE_DEGREES
 
 
 def test_the_same_seed_gives_the_same_pose() -> None:
