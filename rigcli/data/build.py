@@ -58,6 +58,7 @@ MANIFEST = "MANIFEST.tsv"
 REPORT = "build_report.json"
 UNKNOWN = "unknown"
 
+
 @dataclass(frozen=True)
 class Source:
     """A rig as read, before curation; `real` ones (artist rigs) get pose-augmented copies."""

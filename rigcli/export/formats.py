@@ -20,7 +20,7 @@ from rigcli.io.rignet import read_rignet, write_rignet
 from rigcli.rig import Rig, top_k_weights
 
 GLTF = (".glb", ".gltf")
-ANIMATED = (*GLTF, ".fbx")  # the formats that carry the demo clip
+ANIMATED = (*GLTF, ".fbx")  # the formats that carry a clip: the demo, or a --motion capture
 
 
 def check_output(path: str | os.PathLike) -> Path:
