@@ -72,7 +72,7 @@ def main() -> None:
                 found[up][0 if humanoid else 1] += score >= threshold
             if any((score >= threshold) != humanoid for score in scores.values()):
                 artist = read_rignet(folder / f"{name}_rig.txt")[0]
-                named = landmark_joints(artist.names, artist.parents)
+                named = landmark_joints(artist)
                 wrong.add_row(name, "yes" if humanoid else "no", "yes" if named is not None else "no",
                               *(f"{scores[up]:.2f}" for up in args.up))
         humanoids = sum(truth.values())

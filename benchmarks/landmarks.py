@@ -46,7 +46,7 @@ METHODS = {"template mixamo": {"template": "mixamo"}, "generated + names mixamo"
 def artist_landmarks(truth: Skeleton) -> tuple[dict[str, np.ndarray], str]:
     """Role -> the artist's joint position, the character's left at +X, and whether the names or
     the shape gave the roles."""
-    joints, source = landmark_joints(truth.names, truth.parents), "names"
+    joints, source = landmark_joints(truth), "names"
     if joints is None:
         joints, source = shape_landmark_joints(truth.joints, truth.parents), "shape"
     found = {role: truth.joints[j] for role, j in zip(LANDMARKS, joints) if j >= 0} if joints is not None else {}

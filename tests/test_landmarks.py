@@ -147,19 +147,36 @@ def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine
     names = ("pelvis", "spine_01", "spine_02", "neck_01", "head", "thigh_l", "calf_l", "foot_l", "thigh_r", "calf_r",
              "foot_r", "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l", "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r")
     parents = np.array([-1, 0, 1, 2, 3, 0, 5, 6, 0, 8, 9, 2, 11, 12, 13, 2, 15, 16, 17])
-    joints = dict(zip(LANDMARKS, landmark_joints(names, parents)))
+    joints = dict(zip(LANDMARKS, landmark_joints(Skeleton(np.zeros((len(names), 3)), parents, names))))
     assert joints["Hips"] == 0 and joints["Spine2"] == 2 and joints["Neck"] == 3 and joints["Head"] == 4
     assert joints["LeftHand"] == 14 and joints["RightForeArm"] == 17 and joints["LeftShoulder"] == 11
     assert joints["LeftToeBase"] == -1
-    assert landmark_joints(("root", "a", "b"), np.array([-1, 0, 1])) is None
+    assert landmark_joints(Skeleton(np.zeros((3, 3)), np.array([-1, 0, 1]), ("root", "a", "b"))) is None
 
+
+
+@requires_shared
+def test_the_hips_are_the_joint_the_legs_and_the_spine_hang_from() -> None:
+    truth, _ = read_rignet(RIGGED / "quaternius_Male_Casual_rig.txt")  # its Hips is the spine's start, under Body
+    hips = truth.names[landmark_joints(truth)[LANDMARKS.index("Hips")]]
+    assert hips == "Body" and "Hips" in truth.names
+    # A humanoid whose legs hang from a control on the ground, below its knees, keeps the hips its names give.
+    names = ("Root", "Hips", "Spine", "Head", "UpLeg.L", "Leg.L", "Foot.L", "UpLeg.R", "Leg.R", "Foot.R",
+             "Arm.L", "ForeArm.L", "Hand.L", "Arm.R", "ForeArm.R", "Hand.R")
+    parents = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 2, 10, 11, 2, 13, 14])
+    joints = np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.3, 0], [0, 1.7, 0], [0.1, 1.05, 0], [0.1, 0.55, 0], [0.1, 0.1, 0],
+                       [-0.1, 1.05, 0], [-0.1, 0.55, 0], [-0.1, 0.1, 0], [0.2, 1.4, 0], [0.5, 1.4, 0], [0.8, 1.4, 0],
+                       [-0.2, 1.4, 0], [-0.5, 1.4, 0], [-0.8, 1.4, 0]])
+    assert landmark_joints(Skeleton(joints, parents, names))[LANDMARKS.index("Hips")] == 1
+    joints[0, 1] = 1.1  # now above the knees: the joint both legs and the spine hang from
+    assert landmark_joints(Skeleton(joints, parents, names))[LANDMARKS.index("Hips")] == 0
 
 
 def test_a_humanoid_whose_names_do_not_map_has_the_same_landmarks_from_its_shape() -> None:
     skeleton = sample_humanoid(np.random.default_rng(2)).skeleton
-    by_names = landmark_joints(skeleton.names, skeleton.parents)
+    by_names = landmark_joints(skeleton)
     assert by_names is not None and (by_names >= 0).sum() >= 15
-    assert landmark_joints(tuple(f"bone{j}" for j in range(len(skeleton.names))), skeleton.parents) is None
+    assert landmark_joints(Skeleton(skeleton.joints, skeleton.parents, tuple(f"bone{j}" for j in range(len(skeleton.names))))) is None
     np.testing.assert_array_equal(shape_landmark_joints(skeleton.joints, skeleton.parents), by_names)
     chain = np.array([[0, y, 0] for y in range(5)], float)
     assert shape_landmark_joints(chain, np.array([-1, 0, 1, 2, 3])) is None
@@ -312,7 +329,7 @@ def test_a_humanoid_standing_sideways_is_mirrored_across_z_with_its_left_where_i
 def test_a_humanoid_modelled_facing_x_has_its_hands_where_the_artists_are() -> None:
     mesh = load_mesh(TRAIN / "quaternius_Animated_Human.obj")  # held out from training; faces +X, arms along Z
     truth, _ = read_rignet(TRAIN / "quaternius_Animated_Human_rig.txt", len(mesh.vertices))
-    artist = dict(zip(LANDMARKS, truth.joints[landmark_joints(truth.names, truth.parents)]))
+    artist = dict(zip(LANDMARKS, truth.joints[landmark_joints(truth)]))
     at = dict(zip(ROLES, Rigger(template="mixamo").skeleton(mesh).joints))
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     for hand in ("LeftHand", "RightHand"):

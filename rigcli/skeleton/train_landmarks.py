@@ -24,13 +24,13 @@ from rigcli.data.synth.draft import Draft, finish
 from rigcli.data.synth.generate import FAMILIES
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
-from rigcli.export.retarget import NEEDED, named_roles
+from rigcli.export.retarget import NEEDED, ancestors, named_roles
 from rigcli.models import read_checkpoint
 from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample, example_of, held_out_split, load_rig_examples
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
 from rigcli.skeleton.frames import from_paper_frame
-from rigcli.skeleton.names import SPINE, humanoid_roles
+from rigcli.skeleton.names import SIDES, SPINE, humanoid_roles
 from rigcli.skeleton.select import Selector
 from rigcli.skeleton.selector_net import pad
 from rigcli.skeleton.train_root import PointingHead
@@ -58,13 +58,30 @@ class LandmarkHead(PointingHead):
         return self.points(hidden, joints, mask), self.kind(mean)[:, 0]
 
 
-def landmark_joints(names: tuple[str, ...], parents: np.ndarray) -> np.ndarray | None:
-    """`(L,)` the artist's joint at each landmark (-1 where none is named), or None when the names
-    do not give a humanoid's main joints."""
+def landmark_joints(skeleton: Skeleton) -> np.ndarray | None:
+    """`(L,)` the artist's joint at each landmark (-1 where none is named), the hips `hips_by_structure`,
+    or None when the names of the `skeleton` (Y up) do not give a humanoid's main joints."""
     try:
-        return at_landmarks(named_roles(names, parents))
+        roles = named_roles(skeleton.names, skeleton.parents)
     except InputError:
         return None
+    return at_landmarks(hips_by_structure(roles, skeleton))
+
+
+def hips_by_structure(roles: dict[str, int], skeleton: Skeleton) -> dict[str, int]:
+    """`roles` with the hips the joint both up legs and the spine hang from, as Mixamo's are: where
+    the joint named so is not above both up legs (Quaternius' `Hips`, the spine's start under a
+    `Body` the legs hang from), the lowest joint above both, if the head hangs from it too and it
+    lies above the knees (not a control on the ground)."""
+    parents = np.asarray(skeleton.parents)
+    above = set.intersection(*(ancestors(parents, roles[side + "UpLeg"]) for side in SIDES))
+    if roles["Hips"] in above or not above:
+        return roles
+    lowest = max(above, key=lambda joint: len(ancestors(parents, joint)))
+    knees = [roles[side + "Leg"] for side in SIDES if side + "Leg" in roles]
+    if lowest not in ancestors(parents, roles["Head"]) or (skeleton.joints[knees, 1] >= skeleton.joints[lowest, 1]).any():
+        return roles
+    return {**roles, "Hips": lowest}
 
 
 def shape_landmark_joints(joints: np.ndarray, parents: np.ndarray) -> np.ndarray | None:
@@ -90,7 +107,7 @@ def humanoid_names(folder: Path) -> set[str]:
 
 def artist_landmark_joints(skeleton: Skeleton) -> np.ndarray | None:
     """The `skeleton`'s (Y up) `landmark_joints`, else its `shape_landmark_joints`; None when neither maps."""
-    joints = landmark_joints(skeleton.names, skeleton.parents)
+    joints = landmark_joints(skeleton)
     return joints if joints is not None else shape_landmark_joints(skeleton.joints, skeleton.parents)
 
 
@@ -107,7 +124,7 @@ def landmarked_humanoids(count: int):
     while found < count:
         rng = np.random.default_rng(seed)
         draft = sample_humanoid(rng)
-        if landmark_joints(draft.skeleton.names, draft.skeleton.parents) is not None:
+        if landmark_joints(draft.skeleton) is not None:
             yield seed, draft, rng
             found += 1
         seed += 1
