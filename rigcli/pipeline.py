@@ -120,7 +120,7 @@ class Rigger:
         prepared = prepared or Prepared(mesh)
         with stage("skeleton"):
             turned = self.turned_states(prepared, self.template_turns) if self.template != "none" else None
-            template = self.template_skeleton(prepared.mesh, turned) if turned is not None else None
+            template = self.template_skeleton(prepared, turned) if turned is not None else None
             if template is not None:
                 return template
             return name_joints(self.generated_skeleton(prepared, turned), self.naming)
@@ -169,10 +169,10 @@ class Rigger:
         points = prepared.points(selector.config.points, self.seed)
         return turned_selector_states(prepared.mesh, selector, turns, self.seed, points, prepared.solid(RESOLUTION))
 
-    def template_skeleton(self, mesh: Mesh, states: tuple) -> Skeleton | None:
-        """Mixamo's skeleton of the prepared `mesh`, placed by the landmark finder from its
-        `turned_states`; with `template` "auto" only where the finder takes the mesh for a
-        humanoid (else None)."""
+    def template_skeleton(self, prepared: Prepared, states: tuple) -> Skeleton | None:
+        """Mixamo's skeleton of the prepared mesh, placed by the landmark finder from its
+        `turned_states` and the points they were read from; with `template` "auto" only where the
+        finder takes the mesh for a humanoid (else None)."""
         from rigcli.skeleton.template import placed_template
 
         finder = self.landmark_finder
@@ -182,7 +182,8 @@ class Rigger:
                 log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
                 return None
             log.info("template: mixamo (a humanoid at %.2f)", likelihood)
-        return placed_template(mesh, self.joint_selector, finder, states)
+        cloud, _ = prepared.points(self.joint_selector.config.points, self.seed)
+        return placed_template(prepared.mesh, self.joint_selector, finder, states, cloud)
 
     @cached_property
     def landmark_finder(self) -> LandmarkFinder:

@@ -33,7 +33,8 @@ from rigcli.skeleton.frames import from_paper_frame, vertical_turns
 from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
                                       mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.landmark_surface import MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes, surface_points
+from rigcli.skeleton.landmark_surface import (MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes,
+                                              mesh_frame_points)
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmark_surface import SurfaceHead, body_of, make_batch as make_surface_batch
 from rigcli.skeleton.train_landmarks import (SWAPPED, LandmarkHead, artist_landmark_joints, landmark_distances,
@@ -266,7 +267,8 @@ def test_the_surface_stage_brings_each_rigged_humanoids_landmarks_nearer_the_art
         prepared = Prepared(load_mesh(RIGGED / f"{name}.obj"))
         hidden, curve, cube = rigger.turned_states(prepared, rigger.template_turns)
         first = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
-        moved = finder.surface.refined(first, surface_points(prepared.mesh, finder.surface.config.points))
+        cloud, _ = prepared.points(rigger.joint_selector.config.points, rigger.seed)
+        moved = finder.surface.refined(first, mesh_frame_points(cloud, cube, finder.surface.config.points))
         truth, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(prepared.mesh.vertices))
         joints = artist_landmark_joints(truth)
         if np.subtract(*truth.joints[joints[[LANDMARKS.index(side + "UpLeg") for side in SIDES]], 0]) < 0:

@@ -16,6 +16,7 @@ import numpy as np
 
 from rigcli.models import ModelConfig
 from rigcli.numpy_layers import Weights, gelu, linear
+from rigcli.preprocess.normalize import UnitCube
 from rigcli.preprocess.sample import sample_surface_points
 from rigcli.rig import Mesh
 from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS
@@ -47,6 +48,13 @@ class SurfaceConfig(ModelConfig):
 def surface_points(mesh: Mesh, count: int, seed: int = 0) -> np.ndarray:
     """`(count,6)` points over `mesh`'s surface, by area, with their faces' normals."""
     return np.concatenate(sample_surface_points(mesh.vertices, mesh.faces, count, seed), axis=1).astype(np.float32)
+
+
+def mesh_frame_points(cloud: np.ndarray, cube: UnitCube, count: int) -> np.ndarray:
+    """`(count,6)` of the points the selector read, `cloud` `(N,6)` in their unit `cube` and in random
+    order (`Prepared.points`), in the mesh's frame with their normals: the surface the stage reads."""
+    cloud = cloud[:count]
+    return np.hstack([cube.invert(cloud[:, :3]), cloud[:, 3:]]).astype(np.float32)
 
 
 def body_axes(landmarks: np.ndarray) -> np.ndarray:
@@ -87,7 +95,7 @@ class SurfaceRefiner:
 
     def refined(self, landmarks: np.ndarray, points: np.ndarray) -> np.ndarray:
         """`landmarks` `(L,3)` (sided, in the mesh's frame) with the `MOVED` ones moved as the
-        surface `points` `(N,6)` (`surface_points`) round them say."""
+        surface `points` `(N,6)` (`mesh_frame_points`) round them say."""
         low, height = points[:, 1].min(), max(float(np.ptp(points[:, 1])), 1e-12)
         axes, rng = body_axes(landmarks), np.random.default_rng(0)
         moved = landmarks.copy()

@@ -20,7 +20,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.frames import from_paper_frame
 from rigcli.skeleton.generate import at_own_turn, learned_skeleton
-from rigcli.skeleton.landmark_surface import surface_points
+from rigcli.skeleton.landmark_surface import mesh_frame_points
 from rigcli.skeleton.landmarks import LANDMARKS, LandmarkFinder, left_axis, mirrored_pairs, sided
 from rigcli.skeleton.names import PREFIX, SIDES
 from rigcli.skeleton.select import Selector
@@ -214,15 +214,16 @@ def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.nd
 
 
 def placed_template(mesh: Mesh, selector: Selector, finder: LandmarkFinder,
-                    states: tuple[np.ndarray, Skeleton, UnitCube]) -> Skeleton:
-    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `turned_selector_states`,
+                    states: tuple[np.ndarray, Skeleton, UnitCube], cloud: np.ndarray) -> Skeleton:
+    """Mixamo's skeleton of `mesh` at the landmarks `finder` reads from its `turned_selector_states`
+    and the surface points `cloud` `(N,6)` they were read from (in their unit cube, in random order),
     with the fingers its hands have apart and the parts of the selector's skeleton (read at the
     mesh's own turn) it does not reach."""
     hidden, curve, cube = states
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     landmarks = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
     if finder.surface is not None:
-        landmarks = finder.surface.refined(landmarks, surface_points(mesh, finder.surface.config.points))
+        landmarks = finder.surface.refined(landmarks, mesh_frame_points(cloud, cube, finder.surface.config.points))
     landmarks = mirrored_pairs(landmarks)
     front = np.cross(left_axis(landmarks), UP)  # +Z for a humanoid whose left is +X
     template = mixamo_skeleton(dict(zip(LANDMARKS, landmarks)), mesh.vertices, front)
