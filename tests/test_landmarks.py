@@ -13,6 +13,7 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
+import trimesh
 from click.testing import CliRunner
 
 from conftest import RIGGED, SHARED, TRAIN, requires_shared
@@ -515,3 +516,12 @@ def test_fingers_are_named_by_where_they_leave_the_hand_with_a_gap_where_one_did
     # the ring finger did not part: the last is the pinky, two steps on
     assert finger_names(np.array([0.05, 0.15, 0.16, 0.13]), np.array([0.12, 0.06, 0.0, -0.12])) == [
         "Thumb", "Index", "Middle", "Pinky"]
+
+
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_the_template_samples_the_surface_once_the_points_the_selector_reads(monkeypatch: pytest.MonkeyPatch) -> None:
+    sample = trimesh.sample.sample_surface
+    calls = []
+    monkeypatch.setattr(trimesh.sample, "sample_surface", lambda *args, **kwargs: calls.append(1) or sample(*args, **kwargs))
+    skeleton = Rigger(template="mixamo").skeleton(procedural_humanoid(8)[1])
+    assert skeleton.names[: len(MIXAMO)] == MIXAMO and len(calls) == 1

@@ -17,8 +17,6 @@ import numpy as np
 from rigcli.models import ModelConfig
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.preprocess.normalize import UnitCube
-from rigcli.preprocess.sample import sample_surface_points
-from rigcli.rig import Mesh
 from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS
 from rigcli.skeleton.names import SIDES
 
@@ -43,11 +41,6 @@ class SurfaceConfig(ModelConfig):
     count: int = 128
     near: float = 0.1
     far: float = 0.25
-
-
-def surface_points(mesh: Mesh, count: int, seed: int = 0) -> np.ndarray:
-    """`(count,6)` points over `mesh`'s surface, by area, with their faces' normals."""
-    return np.concatenate(sample_surface_points(mesh.vertices, mesh.faces, count, seed), axis=1).astype(np.float32)
 
 
 def mesh_frame_points(cloud: np.ndarray, cube: UnitCube, count: int) -> np.ndarray:

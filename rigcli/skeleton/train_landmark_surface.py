@@ -27,9 +27,10 @@ from rigcli.errors import RigcliError
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.models import read_checkpoint
+from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, ball, body_axes, moved_axes,
-                                              surface_points)
+from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, ball, body_axes, mesh_frame_points,
+                                              moved_axes)
 from rigcli.skeleton.landmarks import CENTRE
 from rigcli.skeleton.train_landmarks import artist_landmark_joints, humanoid_names, landmarked_humanoids
 from rigcli.training import TrainConfig, train
@@ -42,7 +43,7 @@ TURN = 0.15  # radians: the most the axes a start is read along are turned about
 
 @dataclass
 class Body:
-    """A humanoid's `surface_points` `(N,6)` and landmarks `(L,3)` (NaN where its rig has none)."""
+    """A humanoid's surface points `(N,6)` as `rig` reads them (`mesh_frame_points`) and landmarks `(L,3)` (NaN where its rig has none)."""
 
     points: np.ndarray
     landmarks: np.ndarray
@@ -84,7 +85,8 @@ def body_of(mesh: Mesh, skeleton: Skeleton, name: str, procedural: bool, points:
     if joints is None:
         return None
     landmarks = np.where((joints >= 0)[:, None], skeleton.joints[np.maximum(joints, 0)], np.nan)
-    return Body(surface_points(mesh, points), landmarks, procedural, name)
+    cloud, cube = Prepared(mesh).points(points, 0)
+    return Body(mesh_frame_points(cloud, cube, points), landmarks, procedural, name)
 
 
 def load_bodies(folder: Path, exclude: tuple[str, ...], synth: int, points: int, cache: Path) -> list[Body]:
