@@ -68,14 +68,9 @@ class LandmarkFinder:
         """`positions` averaged over the body read at several turns about the vertical: `hidden`
         `(T,J,width)` its curve joints' states at `vertical_turns(T)` (generate.turned_selector_states),
         `joints` `(J,3)` unturned. Each turn's landmarks are turned back, and its pairs' slots
-        matched to the first turn's, so that a pair averages side with side."""
-        found = []
-        for states, turn in zip(hidden, vertical_turns(len(hidden))):
-            landmarks = self.positions(states, joints @ turn.T) @ turn
-            if found:
-                landmarks = matched_pairs(landmarks, found[0])
-            found.append(landmarks)
-        return np.mean(found, axis=0)
+        ordered alike (`aligned_pairs`), so that a pair averages side with side."""
+        found = [self.positions(states, joints @ turn.T) @ turn for states, turn in zip(hidden, vertical_turns(len(hidden)))]
+        return aligned_pairs(np.array(found)).mean(axis=0)
 
     def humanoid_over_turns(self, hidden: np.ndarray) -> float:
         """`humanoid` averaged over the body read at the turns of `hidden` `(T,J,width)`."""
@@ -89,6 +84,19 @@ def matched_pairs(landmarks: np.ndarray, reference: np.ndarray) -> np.ndarray:
     swapped = np.linalg.norm(landmarks[PAIRS[:, ::-1]] - reference[PAIRS], axis=2).sum(axis=1)
     landmarks[PAIRS[swapped < kept]] = landmarks[PAIRS[swapped < kept][:, ::-1]]
     return landmarks
+
+
+def aligned_pairs(readings: np.ndarray) -> np.ndarray:
+    """`readings` `(T,L,3)` of one body with each pair's two slots swapped where they lie apart
+    against the way that pair's slots lie apart over all readings (their differences' principal
+    axis): no one reading is the reference, so a turn read with its pair side by side decides nothing."""
+    readings = readings.copy()
+    for pair in PAIRS:
+        apart = readings[:, pair[0]] - readings[:, pair[1]]
+        axis = np.linalg.eigh(apart.T @ apart)[1][:, -1]
+        swapped = np.flatnonzero(apart @ axis < 0)
+        readings[swapped[:, None], pair] = readings[swapped[:, None], pair[::-1]]
+    return readings
 
 
 def left_axis(landmarks: np.ndarray) -> np.ndarray:
