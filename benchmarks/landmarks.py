@@ -9,8 +9,9 @@ distance, as a share of the mesh's bounding-box diagonal, of the hips, the chest
 both shoulders (the upper arms' heads), elbows, wrists, hips' leg joints, knees and ankles to the
 artist's joints of the same roles; then per landmark its mean and worst over the models, and
 the mean and the worst of those means. The artist's roles come from the joint names as retargeting
-reads them (rigcli.export.retarget), or, where the names give none, from the skeleton's shape
-(rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
+reads them (rigcli.export.retarget), the hips being the joint both up legs and the spine hang from
+(`hips_by_structure`, as training's targets), or, where the names give none, from the skeleton's
+shape (rigcli.skeleton.names); a landmark the artist lacks is left out, one a method lacks is missing.
 Mixamo's Left is the character's, at +X as it faces +Z; an artist whose Left is at -X (the viewer's
 left, `godot_platformer_player`) has its sides swapped first ("mirrored"); one facing along X
 (`quaternius_Animated_Human`) is taken as it is.

@@ -33,8 +33,8 @@ BALLS = ("near", "far")
 @dataclass
 class SurfaceConfig(ModelConfig):
     """The surface stage's: the balls' radii, `near` and `far`, as shares of the body's height, each
-    read as at most `count` of the mesh's `points` surface samples; a landmark moves at most `near`
-    along each axis."""
+    read as at most `count` of the first `points` of the selector's surface samples
+    (`mesh_frame_points`); a landmark moves at most `near` along each axis."""
 
     width: int = 64
     points: int = 4096

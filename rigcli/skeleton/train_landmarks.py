@@ -2,7 +2,8 @@
 
 Each rig is a `RigExample` (examples.py), cached in the run folder, and so are procedural humanoids
 and other procedural models (rigcli.data.synth) added to them. A humanoid's landmarks are its skeleton's joints that
-retargeting's name matching (rigcli.export.retarget) gives a Mixamo role; an artist's humanoid whose
+retargeting's name matching (rigcli.export.retarget) gives a Mixamo role, but for the hips, the joint
+both up legs and the spine hang from (`hips_by_structure`); an artist's humanoid whose
 names do not give the main ones has them from its skeleton's shape (rigcli.skeleton.names), and one
 whose shape does not either teaches only the humanoid likelihood. Humanoids are the rigs
 MANIFEST.tsv files as such, and the procedural ones. The landmark loss is the distance from each landmark to the
