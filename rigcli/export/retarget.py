@@ -21,6 +21,7 @@ from rigcli.export.animation import Clip
 from rigcli.geometry import unit
 from rigcli.io.bvh import Motion, forward_kinematics
 from rigcli.rig import Skeleton
+from rigcli.skeleton.landmarks import level_axis
 from rigcli.skeleton.names import PREFIX, SIDES, humanoid_roles, spine_roles
 
 FPS = 30.0
@@ -177,15 +178,11 @@ def retarget(motion: Motion, skeleton: Skeleton, fps: float = FPS) -> Clip:
 
 def rig_front(skeleton: Skeleton, roles: dict[int, str]) -> np.ndarray:
     """The way a humanoid rig faces, +Z, -Z, +X or -X: across its left (from its right up leg to its
-    left one), level and snapped to an axis as the template's sides are (rigcli.skeleton.landmarks)."""
+    left one), snapped to an axis as the template's sides are (`landmarks.level_axis`)."""
     at = {role: skeleton.joints[joint] for joint, role in roles.items()}
     if "LeftUpLeg" not in at or "RightUpLeg" not in at:
         return FRONT
-    left = at["LeftUpLeg"] - at["RightUpLeg"]
-    axis = 0 if abs(left[0]) >= abs(left[2]) else 2
-    level = np.zeros(3)
-    level[axis] = 1.0 if left[axis] >= 0 else -1.0
-    return np.cross(level, [0.0, 1.0, 0.0])
+    return np.cross(level_axis(at["LeftUpLeg"] - at["RightUpLeg"]), [0.0, 1.0, 0.0])
 
 
 def skeleton_roles(skeleton: Skeleton) -> dict[int, str] | None:

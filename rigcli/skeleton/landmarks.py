@@ -103,11 +103,20 @@ def left_axis(landmarks: np.ndarray) -> np.ndarray:
     """The mesh's axis towards the character's left, from its landmarks `(L,3)` (in the mesh's
     frame): +X where the pairs lie apart along X, as on a humanoid facing +Z; for one modelled
     facing along X (the pairs apart along Z), -Z where its toes point +X and +Z where they point -X."""
-    spread = np.abs(landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]).sum(axis=0)
-    if spread[0] >= spread[2]:
-        return np.array([1.0, 0.0, 0.0])
-    toes, ankles = (landmarks[PAIRS[LIMB.index(part)]].mean(axis=0) for part in ("ToeBase", "Foot"))
-    return np.array([0.0, 0.0, -1.0 if toes[0] >= ankles[0] else 1.0])
+    left = level_axis(np.abs(landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]).sum(axis=0))  # +X or +Z: unordered pairs
+    if left[2]:
+        toes, ankles = (landmarks[PAIRS[LIMB.index(part)]].mean(axis=0) for part in ("ToeBase", "Foot"))
+        left[2] = -1.0 if toes[0] >= ankles[0] else 1.0
+    return left
+
+
+def level_axis(across: np.ndarray) -> np.ndarray:
+    """+X, -X, +Z or -Z, whichever the way `across` (Y up) lies nearest, X on a tie: the axis a
+    humanoid's left is snapped to, as one faces +Z or stands sideways (retarget.rig_front too)."""
+    axis = 0 if abs(across[0]) >= abs(across[2]) else 2
+    snapped = np.zeros(3)
+    snapped[axis] = 1.0 if across[axis] >= 0 else -1.0
+    return snapped
 
 
 def sided(landmarks: np.ndarray) -> np.ndarray:
