@@ -13,6 +13,7 @@ import numpy as np
 import pygltflib
 import pytest
 import torch
+import trimesh
 from click.testing import CliRunner
 
 from conftest import RIGGED, SHARED, TRAIN, requires_shared
@@ -33,7 +34,8 @@ from rigcli.skeleton.frames import from_paper_frame, vertical_turns
 from rigcli.skeleton.landmarks import (LANDMARKS, PAIRS, LandmarkConfig, LandmarkFinder, load_landmark_finder, matched_pairs,
                                       mirrored_pairs, sided)
 from rigcli.skeleton.names import SIDES, humanoid_roles
-from rigcli.skeleton.landmark_surface import MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes, surface_points
+from rigcli.skeleton.landmark_surface import (MOVED, ROLES as MOVED_ROLES, SurfaceConfig, SurfaceRefiner, ball, body_axes,
+                                              mesh_frame_points)
 from rigcli.skeleton.template import FINGERS, ROLES, finger_chains, finger_names, mixamo_skeleton, with_extra_parts
 from rigcli.skeleton.train_landmark_surface import SurfaceHead, body_of, make_batch as make_surface_batch
 from rigcli.skeleton.train_landmarks import (SWAPPED, LandmarkHead, artist_landmark_joints, landmark_distances,
@@ -147,19 +149,36 @@ def test_the_artists_names_give_the_landmarks_and_the_chest_is_the_highest_spine
     names = ("pelvis", "spine_01", "spine_02", "neck_01", "head", "thigh_l", "calf_l", "foot_l", "thigh_r", "calf_r",
              "foot_r", "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l", "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r")
     parents = np.array([-1, 0, 1, 2, 3, 0, 5, 6, 0, 8, 9, 2, 11, 12, 13, 2, 15, 16, 17])
-    joints = dict(zip(LANDMARKS, landmark_joints(names, parents)))
+    joints = dict(zip(LANDMARKS, landmark_joints(Skeleton(np.zeros((len(names), 3)), parents, names))))
     assert joints["Hips"] == 0 and joints["Spine2"] == 2 and joints["Neck"] == 3 and joints["Head"] == 4
     assert joints["LeftHand"] == 14 and joints["RightForeArm"] == 17 and joints["LeftShoulder"] == 11
     assert joints["LeftToeBase"] == -1
-    assert landmark_joints(("root", "a", "b"), np.array([-1, 0, 1])) is None
+    assert landmark_joints(Skeleton(np.zeros((3, 3)), np.array([-1, 0, 1]), ("root", "a", "b"))) is None
 
+
+
+@requires_shared
+def test_the_hips_are_the_joint_the_legs_and_the_spine_hang_from() -> None:
+    truth, _ = read_rignet(RIGGED / "quaternius_Male_Casual_rig.txt")  # its Hips is the spine's start, under Body
+    hips = truth.names[landmark_joints(truth)[LANDMARKS.index("Hips")]]
+    assert hips == "Body" and "Hips" in truth.names
+    # A humanoid whose legs hang from a control on the ground, below its knees, keeps the hips its names give.
+    names = ("Root", "Hips", "Spine", "Head", "UpLeg.L", "Leg.L", "Foot.L", "UpLeg.R", "Leg.R", "Foot.R",
+             "Arm.L", "ForeArm.L", "Hand.L", "Arm.R", "ForeArm.R", "Hand.R")
+    parents = np.array([-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 2, 10, 11, 2, 13, 14])
+    joints = np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.3, 0], [0, 1.7, 0], [0.1, 1.05, 0], [0.1, 0.55, 0], [0.1, 0.1, 0],
+                       [-0.1, 1.05, 0], [-0.1, 0.55, 0], [-0.1, 0.1, 0], [0.2, 1.4, 0], [0.5, 1.4, 0], [0.8, 1.4, 0],
+                       [-0.2, 1.4, 0], [-0.5, 1.4, 0], [-0.8, 1.4, 0]])
+    assert landmark_joints(Skeleton(joints, parents, names))[LANDMARKS.index("Hips")] == 1
+    joints[0, 1] = 1.1  # now above the knees: the joint both legs and the spine hang from
+    assert landmark_joints(Skeleton(joints, parents, names))[LANDMARKS.index("Hips")] == 0
 
 
 def test_a_humanoid_whose_names_do_not_map_has_the_same_landmarks_from_its_shape() -> None:
     skeleton = sample_humanoid(np.random.default_rng(2)).skeleton
-    by_names = landmark_joints(skeleton.names, skeleton.parents)
+    by_names = landmark_joints(skeleton)
     assert by_names is not None and (by_names >= 0).sum() >= 15
-    assert landmark_joints(tuple(f"bone{j}" for j in range(len(skeleton.names))), skeleton.parents) is None
+    assert landmark_joints(Skeleton(skeleton.joints, skeleton.parents, tuple(f"bone{j}" for j in range(len(skeleton.names))))) is None
     np.testing.assert_array_equal(shape_landmark_joints(skeleton.joints, skeleton.parents), by_names)
     chain = np.array([[0, y, 0] for y in range(5)], float)
     assert shape_landmark_joints(chain, np.array([-1, 0, 1, 2, 3])) is None
@@ -249,7 +268,8 @@ def test_the_surface_stage_brings_each_rigged_humanoids_landmarks_nearer_the_art
         prepared = Prepared(load_mesh(RIGGED / f"{name}.obj"))
         hidden, curve, cube = rigger.turned_states(prepared, rigger.template_turns)
         first = sided(cube.invert(from_paper_frame(finder.positions_over_turns(hidden, curve.joints))))
-        moved = finder.surface.refined(first, surface_points(prepared.mesh, finder.surface.config.points))
+        cloud, _ = prepared.points(rigger.joint_selector.config.points, rigger.seed)
+        moved = finder.surface.refined(first, mesh_frame_points(cloud, cube, finder.surface.config.points))
         truth, _ = read_rignet(RIGGED / f"{name}_rig.txt", len(prepared.mesh.vertices))
         joints = artist_landmark_joints(truth)
         if np.subtract(*truth.joints[joints[[LANDMARKS.index(side + "UpLeg") for side in SIDES]], 0]) < 0:
@@ -312,7 +332,7 @@ def test_a_humanoid_standing_sideways_is_mirrored_across_z_with_its_left_where_i
 def test_a_humanoid_modelled_facing_x_has_its_hands_where_the_artists_are() -> None:
     mesh = load_mesh(TRAIN / "quaternius_Animated_Human.obj")  # held out from training; faces +X, arms along Z
     truth, _ = read_rignet(TRAIN / "quaternius_Animated_Human_rig.txt", len(mesh.vertices))
-    artist = dict(zip(LANDMARKS, truth.joints[landmark_joints(truth.names, truth.parents)]))
+    artist = dict(zip(LANDMARKS, truth.joints[landmark_joints(truth)]))
     at = dict(zip(ROLES, Rigger(template="mixamo").skeleton(mesh).joints))
     diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     for hand in ("LeftHand", "RightHand"):
@@ -496,3 +516,12 @@ def test_fingers_are_named_by_where_they_leave_the_hand_with_a_gap_where_one_did
     # the ring finger did not part: the last is the pinky, two steps on
     assert finger_names(np.array([0.05, 0.15, 0.16, 0.13]), np.array([0.12, 0.06, 0.0, -0.12])) == [
         "Thumb", "Index", "Middle", "Pinky"]
+
+
+@pytest.mark.skipif(not landmarks_path().is_file(), reason="no landmark finder is installed")
+def test_the_template_samples_the_surface_once_the_points_the_selector_reads(monkeypatch: pytest.MonkeyPatch) -> None:
+    sample = trimesh.sample.sample_surface
+    calls = []
+    monkeypatch.setattr(trimesh.sample, "sample_surface", lambda *args, **kwargs: calls.append(1) or sample(*args, **kwargs))
+    skeleton = Rigger(template="mixamo").skeleton(procedural_humanoid(8)[1])
+    assert skeleton.names[: len(MIXAMO)] == MIXAMO and len(calls) == 1

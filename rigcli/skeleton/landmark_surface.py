@@ -16,8 +16,7 @@ import numpy as np
 
 from rigcli.models import ModelConfig
 from rigcli.numpy_layers import Weights, gelu, linear
-from rigcli.preprocess.sample import sample_surface_points
-from rigcli.rig import Mesh
+from rigcli.preprocess.normalize import UnitCube
 from rigcli.skeleton.landmarks import CENTRE, LANDMARKS, PAIRS
 from rigcli.skeleton.names import SIDES
 
@@ -34,8 +33,8 @@ BALLS = ("near", "far")
 @dataclass
 class SurfaceConfig(ModelConfig):
     """The surface stage's: the balls' radii, `near` and `far`, as shares of the body's height, each
-    read as at most `count` of the mesh's `points` surface samples; a landmark moves at most `near`
-    along each axis."""
+    read as at most `count` of the first `points` of the selector's surface samples
+    (`mesh_frame_points`); a landmark moves at most `near` along each axis."""
 
     width: int = 64
     points: int = 4096
@@ -44,9 +43,11 @@ class SurfaceConfig(ModelConfig):
     far: float = 0.25
 
 
-def surface_points(mesh: Mesh, count: int, seed: int = 0) -> np.ndarray:
-    """`(count,6)` points over `mesh`'s surface, by area, with their faces' normals."""
-    return np.concatenate(sample_surface_points(mesh.vertices, mesh.faces, count, seed), axis=1).astype(np.float32)
+def mesh_frame_points(cloud: np.ndarray, cube: UnitCube, count: int) -> np.ndarray:
+    """`(count,6)` of the points the selector read, `cloud` `(N,6)` in their unit `cube` and in random
+    order (`Prepared.points`), in the mesh's frame with their normals: the surface the stage reads."""
+    cloud = cloud[:count]
+    return np.hstack([cube.invert(cloud[:, :3]), cloud[:, 3:]]).astype(np.float32)
 
 
 def body_axes(landmarks: np.ndarray) -> np.ndarray:
@@ -87,7 +88,7 @@ class SurfaceRefiner:
 
     def refined(self, landmarks: np.ndarray, points: np.ndarray) -> np.ndarray:
         """`landmarks` `(L,3)` (sided, in the mesh's frame) with the `MOVED` ones moved as the
-        surface `points` `(N,6)` (`surface_points`) round them say."""
+        surface `points` `(N,6)` (`mesh_frame_points`) round them say."""
         low, height = points[:, 1].min(), max(float(np.ptp(points[:, 1])), 1e-12)
         axes, rng = body_axes(landmarks), np.random.default_rng(0)
         moved = landmarks.copy()

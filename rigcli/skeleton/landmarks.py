@@ -68,14 +68,9 @@ class LandmarkFinder:
         """`positions` averaged over the body read at several turns about the vertical: `hidden`
         `(T,J,width)` its curve joints' states at `vertical_turns(T)` (generate.turned_selector_states),
         `joints` `(J,3)` unturned. Each turn's landmarks are turned back, and its pairs' slots
-        matched to the first turn's, so that a pair averages side with side."""
-        found = []
-        for states, turn in zip(hidden, vertical_turns(len(hidden))):
-            landmarks = self.positions(states, joints @ turn.T) @ turn
-            if found:
-                landmarks = matched_pairs(landmarks, found[0])
-            found.append(landmarks)
-        return np.mean(found, axis=0)
+        ordered alike (`aligned_pairs`), so that a pair averages side with side."""
+        found = [self.positions(states, joints @ turn.T) @ turn for states, turn in zip(hidden, vertical_turns(len(hidden)))]
+        return aligned_pairs(np.array(found)).mean(axis=0)
 
     def humanoid_over_turns(self, hidden: np.ndarray) -> float:
         """`humanoid` averaged over the body read at the turns of `hidden` `(T,J,width)`."""
@@ -91,15 +86,37 @@ def matched_pairs(landmarks: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return landmarks
 
 
+def aligned_pairs(readings: np.ndarray) -> np.ndarray:
+    """`readings` `(T,L,3)` of one body with each pair's two slots swapped where they lie apart
+    against the way that pair's slots lie apart over all readings (their differences' principal
+    axis): no one reading is the reference, so a turn read with its pair side by side decides nothing."""
+    readings = readings.copy()
+    for pair in PAIRS:
+        apart = readings[:, pair[0]] - readings[:, pair[1]]
+        axis = np.linalg.eigh(apart.T @ apart)[1][:, -1]
+        swapped = np.flatnonzero(apart @ axis < 0)
+        readings[swapped[:, None], pair] = readings[swapped[:, None], pair[::-1]]
+    return readings
+
+
 def left_axis(landmarks: np.ndarray) -> np.ndarray:
     """The mesh's axis towards the character's left, from its landmarks `(L,3)` (in the mesh's
     frame): +X where the pairs lie apart along X, as on a humanoid facing +Z; for one modelled
     facing along X (the pairs apart along Z), -Z where its toes point +X and +Z where they point -X."""
-    spread = np.abs(landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]).sum(axis=0)
-    if spread[0] >= spread[2]:
-        return np.array([1.0, 0.0, 0.0])
-    toes, ankles = (landmarks[PAIRS[LIMB.index(part)]].mean(axis=0) for part in ("ToeBase", "Foot"))
-    return np.array([0.0, 0.0, -1.0 if toes[0] >= ankles[0] else 1.0])
+    left = level_axis(np.abs(landmarks[PAIRS[:, 0]] - landmarks[PAIRS[:, 1]]).sum(axis=0))  # +X or +Z: unordered pairs
+    if left[2]:
+        toes, ankles = (landmarks[PAIRS[LIMB.index(part)]].mean(axis=0) for part in ("ToeBase", "Foot"))
+        left[2] = -1.0 if toes[0] >= ankles[0] else 1.0
+    return left
+
+
+def level_axis(across: np.ndarray) -> np.ndarray:
+    """+X, -X, +Z or -Z, whichever the way `across` (Y up) lies nearest, X on a tie: the axis a
+    humanoid's left is snapped to, as one faces +Z or stands sideways (retarget.rig_front too)."""
+    axis = 0 if abs(across[0]) >= abs(across[2]) else 2
+    snapped = np.zeros(3)
+    snapped[axis] = 1.0 if across[axis] >= 0 else -1.0
+    return snapped
 
 
 def sided(landmarks: np.ndarray) -> np.ndarray:
