@@ -13,7 +13,6 @@ features, that `rig` never adds.
 from __future__ import annotations
 
 import logging
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +25,6 @@ from rigcli.data.synth.draft import finish
 from rigcli.errors import RigcliError
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import read_checkpoint
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
 from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, ball, body_axes, mesh_frame_points,
@@ -193,11 +191,3 @@ def train_landmark_surface(folder: Path, out: Path, model_config: SurfaceConfig,
     return train(SurfaceHead(model_config), {"kind": "landmark_surface", **model_config.to_dict()},
                  make_batch(training, model_config), validation(held_out, model_config), config, out, device,
                  objective=surface_loss, init=init)
-
-
-def load_surface_head(path: str | os.PathLike) -> SurfaceHead:
-    """The surface stage of a checkpoint as a torch module."""
-    weights, config = read_checkpoint(path, "landmark_surface")
-    model = SurfaceHead(SurfaceConfig(**config))
-    model.load_state_dict(weights)
-    return model.eval()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import csv
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,6 @@ from rigcli.data.synth.generate import FAMILIES
 from rigcli.data.synth.humanoid import sample_humanoid
 from rigcli.errors import InputError, RigcliError
 from rigcli.export.retarget import NEEDED, ancestors, named_roles
-from rigcli.models import read_checkpoint
 from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample, example_of, held_out_split, load_rig_examples
 from rigcli.skeleton.landmarks import LANDMARKS, PAIRS, LandmarkConfig
@@ -253,11 +251,3 @@ def train_landmarks(folder: Path, selector: Selector, out: Path, model_config: L
     return train(LandmarkHead(model_config), {"kind": "landmarks", **model_config.to_dict()},
                  make_batch(training, joints, humanoids), validation(held_out, targets(held_out, humanoids), humanoids),
                  config, out, device, objective=landmark_loss, init=init)
-
-
-def load_landmark_head(path: str | os.PathLike) -> LandmarkHead:
-    """The landmark finder of a checkpoint as a torch module."""
-    weights, config = read_checkpoint(path, "landmarks")
-    model = LandmarkHead(LandmarkConfig(**config))
-    model.load_state_dict(weights)
-    return model.eval()
