@@ -157,7 +157,8 @@ class Rigger:
         from rigcli.skeleton.generate import at_own_turn, learned_skeleton
 
         states = at_own_turn(turned or self.turned_states(prepared, 1))
-        return ordered(learned_skeleton(self.joint_selector, states, self.root_finder), self.ordering)
+        cloud = prepared.points(self.joint_selector.config.points, self.seed)[0]
+        return ordered(learned_skeleton(self.joint_selector, states, self.root_finder, cloud), self.ordering)
 
     def turned_states(self, prepared: Prepared, turns: int) -> tuple:
         """The prepared mesh's `turned_selector_states` at `turns` turns (rigcli.skeleton.generate):

@@ -19,10 +19,12 @@ from rigcli.rig import Skeleton
 from rigcli.skeleton.examples import TURNS, RigExample, rig_example
 from rigcli.skeleton.frames import to_paper_frame
 from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
-from rigcli.skeleton.root import RootConfig, RootFinder, joint_structure, rooted
+from rigcli.skeleton.root import (RootConfig, RootFinder, RootSurface, RootSurfaceConfig, curve_axes, joint_structure,
+                                  load_root_finder, rooted, with_surface)
 from rigcli.skeleton.select import Selector, SelectorConfig, load_selector
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import RootHead, curve_bones, make_batch, root_loss, with_structure
+from rigcli.skeleton.train_root import (RootHead, RootSurfaceHead, curve_bones, make_batch, make_surface_batch,
+                                        read_root_balls, root_loss, surface_loss, with_structure)
 
 # joint_structure's columns: whether two legs hang from a joint, whether it is the lowest such, its way to the highest joint.
 HIPS, LOWEST_HIPS, TO_TOP = 10, 11, 0
@@ -147,7 +149,7 @@ def test_the_shipped_root_finder_roots_a_biped_at_the_pelvis_and_a_dolphin_in_it
     mesh = load_mesh(RIGGED / f"{name}.obj")
     truth, weights = read_rignet(RIGGED / f"{name}_rig.txt", len(mesh.vertices))
     rigger = Rigger(ordering="hier")
-    assert rigger.root_finder is not None
+    assert rigger.root_finder is not None and rigger.root_finder.surface is not None
     skeleton = rigger.skeleton(mesh)
     assert skeleton.root == 0  # hier: the root first
     assert root_distance(skeleton, truth, animator_root(truth, weights, mesh.vertices), mesh.vertices) < 0.05
@@ -165,3 +167,56 @@ def test_training_reads_each_examples_own_curve_and_remakes_a_stale_cached_one(t
     assert np.array_equal(torch.load(tmp_path / "bones.pt", weights_only=False)[example.name], bones)
     structured = with_structure(example, bones)
     assert structured.hidden.shape == (TURNS, len(curve), example.hidden.shape[-1] + joint_structure(curve.joints, bones).shape[1])
+
+
+def test_the_curve_axes_run_along_its_length_across_it_and_up() -> None:
+    joints = np.array([[0, 0, 0.5], [1.0, 0.1, 0.5], [2.0, -0.1, 0.5], [1.0, 0.3, 0.0]])
+    axes = curve_axes(joints)
+    assert abs(axes[0, 0]) > 0.99 and np.allclose(axes[2], [0, 0, 1]) and np.allclose(axes @ axes.T, np.eye(3), atol=1e-9)
+
+
+def test_rig_runs_the_surface_stage_in_numpy_as_torch_runs_it() -> None:
+    config = RootSurfaceConfig(width=16, count=32)
+    torch.manual_seed(0)
+    head = RootSurfaceHead(config).eval()
+    rng = np.random.default_rng(0)
+    cloud = np.concatenate([rng.uniform(-0.5, 0.5, (500, 3)), rng.normal(size=(500, 3))], axis=1).astype(np.float32)
+    start, axes = np.array([0.05, 0.0, -0.1]), curve_axes(biped().joints)
+    points, mask = read_root_balls(cloud, start, axes, config, np.random.default_rng(1))
+    with torch.no_grad():
+        theirs = head(torch.as_tensor(points)[None], torch.as_tensor(mask)[None])[0].numpy()
+    stage = RootSurface(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})
+    ours = stage.step([points[i][mask[i]] for i in range(len(points))])
+    np.testing.assert_allclose(ours, theirs, atol=1e-5)
+    assert np.abs(ours).max() <= config.reach
+    moved = stage.moved(start, cloud, biped().joints)
+    assert moved.shape == (3,) and np.abs(moved - start).max() <= config.reach
+
+
+def test_a_root_finder_with_a_surface_stage_reads_back_with_it(tmp_path) -> None:
+    torch.manual_seed(0)
+    root, surface = RootHead(RootConfig(width=8, hidden=8)), RootSurfaceHead(RootSurfaceConfig(width=8))
+    model, config = with_surface(root.state_dict(), {"kind": "root", **root.config.to_dict()},
+                                 (surface.state_dict(), surface.config.to_dict()))
+    torch.save({"model": model, "model_config": config, "step": 0}, tmp_path / "root.pt")
+    finder = load_root_finder(tmp_path / "root.pt")
+    assert finder.surface is not None and finder.surface.config == RootSurfaceConfig(width=8)
+    assert set(finder.weights) == set(root.state_dict()) and set(finder.surface.weights) == set(surface.state_dict())
+
+
+@pytest.mark.slow
+def test_a_tiny_surface_stage_learns_to_move_the_root_to_the_middle_of_a_ball() -> None:
+    rng = np.random.default_rng(0)
+    normals = rng.normal(size=(2000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    cloud = np.concatenate([0.15 * normals, normals], axis=1).astype(np.float32)  # a ball about the root
+    joints = np.tile(np.array([[-0.3, 0, 0], [0, 0, 0], [0.3, 0, 0.01]], np.float32), (TURNS, 1, 1))
+    example = RigExample(np.zeros((TURNS, 3, 4), np.float32), joints, np.zeros((TURNS, 1, 3), np.float32),
+                         np.array([-1]), ("root",), 0, 1.0, "ball")
+    starts = {"ball": np.tile([0.06, -0.04, 0.05], (TURNS, 1))}
+    head = RootSurfaceHead(RootSurfaceConfig(width=16, count=64))
+    torch.manual_seed(0)
+    before = surface_loss(head, make_surface_batch([example], {"ball": cloud}, starts, head.config)(torch.Generator().manual_seed(9), 32))
+    fit_briefly(head, surface_loss, make_surface_batch([example], {"ball": cloud}, starts, head.config), 300, 1e-2)
+    after = surface_loss(head, make_surface_batch([example], {"ball": cloud}, starts, head.config)(torch.Generator().manual_seed(9), 32))
+    assert after < 0.5 * before

@@ -18,7 +18,7 @@ from rigcli.models import read_checkpoint, selector_path
 from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.landmark_surface import SurfaceConfig
 from rigcli.skeleton.landmarks import LandmarkConfig
-from rigcli.skeleton.root import RootConfig
+from rigcli.skeleton.root import RootConfig, RootSurfaceConfig
 from rigcli.skeleton.select import SelectorConfig
 from rigcli.skinning.refine import RefinerConfig
 from rigcli.training import TrainConfig
@@ -128,6 +128,25 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
                validation_percent=validation_percent, exclude=exclude_prefix, init=init)
 
 
+@command.command(name="root-surface")
+@training_options(batch_size=32)
+@run_folder("runs/root_surface", "the cached examples, curve bones and clouds, and each fold's root finder")
+@click.option("--root", type=click.Path(exists=True, dir_okay=False, path_type=Path), required=True,
+              help="The root finder's checkpoint whose roots the stage moves.")
+@click.option("--selector", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="The joint selector the root finder reads [default: the shipped one].")
+@click.option("--validation-percent", default=20, show_default=True, help="Rigs held out to validate on, as the selector's.")
+def root_surface(data: Path, out: Path, device: str, root: Path, selector: Path | None, validation_percent: int,
+                 exclude_prefix: tuple[str, ...], init: Path | None, **train_options) -> None:
+    """Train the root finder's surface stage on the artist rigs of a folder of OBJs with RigNet `_rig.txt` files."""
+    from rigcli.skeleton.select import load_selector
+    from rigcli.skeleton.train_root import train_root_surface
+
+    model_config = RootSurfaceConfig(**read_checkpoint(init, "root_surface")[1]) if init is not None else RootSurfaceConfig()
+    train_root_surface(data, load_selector(selector or selector_path()), root, out, model_config, TrainConfig(**train_options),
+                       device, validation_percent=validation_percent, exclude=exclude_prefix, init=init)
+
+
 @command.command()
 @training_options(batch_size=32)
 @run_folder("runs/landmarks", "the cached examples and procedural humanoids")
@@ -212,10 +231,10 @@ def refiner(data: Path, out: Path, device: str, width: int, exclude_prefix: tupl
 @click.option("--threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
               help="A selector's keep threshold, chosen on held-out rigs after training.")
 @click.option("--surface", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="A landmark surface stage's checkpoint, to follow the landmark finders in OUTPUT.")
+              help="A surface stage's checkpoint (a root finder's or the landmarks'), to follow the model in OUTPUT.")
 def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None, surface: Path | None) -> None:
     """Write CHECKPOINTS' model weights and config (no optimizer state) to OUTPUT for weights/:
-    one checkpoint's, or several landmark finders' as one that averages them (and `--surface`'s stage after them)."""
+    one checkpoint's, or several landmark finders' as one that averages them (and `--surface`'s stage after them, or after a root finder)."""
     states = [torch.load(checkpoint, map_location="cpu", weights_only=False) for checkpoint in checkpoints]
     state = states[0]
     if len(states) > 1:
@@ -228,7 +247,11 @@ def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None,
             raise click.UsageError(f"--threshold is for a selector, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
         model_config["threshold"] = threshold
     model = state["model"]
-    if surface is not None:
+    if surface is not None and model_config["kind"] == "root":
+        from rigcli.skeleton.root import with_surface
+
+        model, model_config = with_surface(model, model_config, read_checkpoint(surface, "root_surface"))
+    elif surface is not None:
         from rigcli.skeleton.landmarks import with_surface
 
         model, model_config = with_surface(model, model_config, read_checkpoint(surface, "landmark_surface"))

@@ -40,15 +40,18 @@ def at_own_turn(states: tuple[np.ndarray, Skeleton, UnitCube]) -> tuple[np.ndarr
 
 
 def learned_skeleton(
-    selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None
+    selector: Selector, states: tuple[np.ndarray, Skeleton, UnitCube], root_finder: RootFinder | None = None,
+    cloud: np.ndarray | None = None,
 ) -> Skeleton:
     """The curve skeleton of a mesh's selector states at its own turn (`at_own_turn`), kept to the
     joints the selector says an artist would place, each moved where it says, and rooted where
-    `root_finder` says (else at the curve skeleton's root), in the mesh's frame."""
+    `root_finder` says (else at the curve skeleton's root), in the mesh's frame. `cloud` is the
+    selector's `prepare_points` `(N,6)`, which the root finder's surface stage reads."""
     hidden, curve, cube = states
     selected = move_and_keep(curve, *selector.decide(hidden), selector.config)
     if root_finder is not None:
-        selected = rooted(selected, root_finder.position(hidden, curve), root_finder.config.snap)
+        surface = None if cloud is None else to_paper_frame(cloud)
+        selected = rooted(selected, root_finder.position(hidden, curve, surface), root_finder.config.snap)
     return Skeleton(cube.invert(from_paper_frame(selected.joints)), selected.parents, selected.names)
 
 

@@ -6,8 +6,9 @@ will do. A small learned head over the joint selector's last hidden states (sele
 the root is: a softmax over the curve joints whose weighted mean, plus a short offset read from
 the joints it weighs, is the root, so that it reaches roots off the curve too. The states do not
 say well where the legs meet, so each joint's place in the curve's tree (`joint_structure`) is
-appended to them. The selected skeleton is then rooted there: at its joint there, or at a new
-joint where none is close.
+appended to them. A second stage then moves the root by what the surface round it shows (where
+the legs leave the trunk), as the landmarks' surface stage moves theirs (landmark_surface.py). The
+selected skeleton is then rooted there: at its joint there, or at a new joint where none is close.
 """
 
 from __future__ import annotations
@@ -42,6 +43,24 @@ class RootConfig(PointingConfig):
 
     hidden: int = 128
     snap: float = 0.03
+
+
+@dataclass
+class RootSurfaceConfig(ModelConfig):
+    """The root's surface stage: it reads at most `count` of the selector's cloud points within
+    each of `near` and `far` of the root (in the unit cube), along the curve's axes (`curve_axes`),
+    and moves the root at most `reach` along each."""
+
+    width: int = 128
+    count: int = 128
+    near: float = 0.1
+    far: float = 0.3
+    reach: float = 0.15
+
+
+# The four ways the curve's axes are read, each horizontal one either way round: their main way has
+# no head or tail, so the stage's move is the mean over them.
+MIRRORS = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1], [-1, -1, 1]], np.float64)
 
 
 # A tip this low (a share of the curve's height) is a foot; a branch no higher than its junction by
@@ -98,17 +117,58 @@ def joint_structure(joints: np.ndarray, bones: np.ndarray) -> np.ndarray:
     ]).astype(np.float32)
 
 
-class RootFinder:
-    """The trained root finder as `rig` runs it: `RootHead`'s forward pass (train_root.py) in numpy."""
+def curve_axes(joints: np.ndarray) -> np.ndarray:
+    """`(3,3)` rows: the main horizontal way of a curve skeleton's joints `(J,3)` (z up: a quadruped's
+    length, a biped's arms), the horizontal way across it, and up."""
+    flat = joints[:, :2] - joints[:, :2].mean(axis=0)
+    along = np.linalg.svd(flat, full_matrices=False)[2][0] if len(joints) > 1 else np.array([1.0, 0.0])
+    along = np.array([along[0], along[1], 0.0])
+    return np.stack([along, np.cross([0.0, 0.0, 1.0], along), [0.0, 0.0, 1.0]])
 
-    def __init__(self, config: RootConfig, weights: Weights) -> None:
+
+class RootSurface:
+    """The trained surface stage as `rig` runs it: `RootSurfaceHead`'s forward pass (train_root.py) in numpy."""
+
+    def __init__(self, config: RootSurfaceConfig, weights: Weights) -> None:
         self.config, self.weights = config, weights
 
-    def position(self, hidden: np.ndarray, curve: Skeleton) -> np.ndarray:
+    def moved(self, root: np.ndarray, cloud: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """`root` `(3,)` moved as the selector's `cloud` `(N,6)` round it says, read along the
+        axes of the curve joints `joints` `(J,3)` (all in the paper's frame)."""
+        from rigcli.skeleton.landmark_surface import BALLS, ball  # which reads landmarks.py, which reads this module
+
+        rng, moves = np.random.default_rng(0), []
+        for mirror in MIRRORS:
+            axes = curve_axes(joints) * mirror[:, None]
+            balls = [ball(cloud, root, axes, getattr(self.config, size), self.config.count, rng) for size in BALLS]
+            moves.append(self.step(balls) @ axes)
+        return root + np.mean(moves, axis=0)
+
+    def step(self, balls: list[np.ndarray]) -> np.ndarray:
+        """`(3,)` the move along the axes the `balls`' points `(n,6)` were read along."""
+        from rigcli.skeleton.landmark_surface import BALLS, pooled_points
+
+        pooled = np.concatenate([pooled_points(self.weights, size, points, self.config.width)
+                                 for size, points in zip(BALLS, balls)])
+        return self.config.reach * np.tanh(linear(self.weights, "out.2", gelu(linear(self.weights, "out.0", pooled))))
+
+
+class RootFinder:
+    """The trained root finder as `rig` runs it: `RootHead`'s forward pass (train_root.py) in numpy,
+    and the `surface` stage that follows it, where the file has one."""
+
+    def __init__(self, config: RootConfig, weights: Weights, surface: RootSurface | None = None) -> None:
+        self.config, self.weights, self.surface = config, weights, surface
+
+    def position(self, hidden: np.ndarray, curve: Skeleton, cloud: np.ndarray | None = None) -> np.ndarray:
         """`(3,)` the root of one curve skeleton `curve` (in the paper's frame), from its joints'
-        selector states `hidden` `(J,width)`, in its frame."""
+        selector states `hidden` `(J,width)`, in its frame; moved by the surface stage where the
+        selector's `cloud` `(N,6)` (in that frame) is given."""
         inputs = np.concatenate([hidden, joint_structure(curve.joints, curve.bones)], axis=1)
-        return pointed(self.weights, inputs, curve.joints, self.config.offset)[0]
+        root = pointed(self.weights, inputs, curve.joints, self.config.offset)[0]
+        if self.surface is None or cloud is None:
+            return root
+        return self.surface.moved(root, cloud, curve.joints)
 
 
 def pointed(weights: Weights, hidden: np.ndarray, joints: np.ndarray, reach: float) -> np.ndarray:
@@ -146,6 +206,19 @@ def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
 
 
 def load_root_finder(path: str | os.PathLike) -> RootFinder:
-    """The root finder of a checkpoint, as numpy (config inside; optimizer state ignored)."""
+    """The root finder of a checkpoint, as numpy (config inside; optimizer state ignored), with its surface stage where it has one."""
+    from rigcli.skeleton.landmarks import under
+
     weights, config = read_arrays(path, "root")
-    return RootFinder(RootConfig(**config), weights)
+    surface = config.pop("surface", None)
+    if surface is not None:
+        surface = RootSurface(RootSurfaceConfig(**surface), under(weights, "surface."))
+    return RootFinder(RootConfig(**config), {name: array for name, array in weights.items() if not name.startswith("surface.")},
+                      surface)
+
+
+def with_surface(model: dict, config: dict, surface: tuple[dict, dict]) -> tuple[dict, dict]:
+    """A root finder's checkpoint weights `model` and `config` with the surface stage's `surface`
+    (weights and config, as `read_checkpoint` gives them) after it."""
+    weights, surface_config = surface
+    return {**model, **{f"surface.{name}": tensor for name, tensor in weights.items()}}, {**config, "surface": surface_config}
