@@ -23,8 +23,8 @@ from rigcli.skeleton.root import (RootConfig, RootFinder, RootSurface, RootSurfa
                                   load_root_finder, rooted, with_surface)
 from rigcli.skeleton.select import Selector, SelectorConfig, load_selector
 from rigcli.skeleton.selector_net import JointSelector
-from rigcli.skeleton.train_root import (RootHead, RootSurfaceHead, curve_bones, make_batch, make_surface_batch,
-                                        read_root_balls, root_loss, surface_loss, with_structure)
+from rigcli.skeleton.train_root import (RootHead, RootSurfaceHead, curve_bones, load_root_head, make_batch,
+                                        make_surface_batch, read_root_balls, root_loss, surface_loss, with_structure)
 
 # joint_structure's columns: whether two legs hang from a joint, whether it is the lowest such, its way to the highest joint.
 HIPS, LOWEST_HIPS, TO_TOP = 10, 11, 0
@@ -202,6 +202,7 @@ def test_a_root_finder_with_a_surface_stage_reads_back_with_it(tmp_path) -> None
     finder = load_root_finder(tmp_path / "root.pt")
     assert finder.surface is not None and finder.surface.config == RootSurfaceConfig(width=8)
     assert set(finder.weights) == set(root.state_dict()) and set(finder.surface.weights) == set(surface.state_dict())
+    assert set(load_root_head(tmp_path / "root.pt").state_dict()) == set(root.state_dict())  # to train a new stage from
 
 
 @pytest.mark.slow

@@ -288,10 +288,11 @@ def surface_validation(examples: list[RigExample], clouds: dict[str, np.ndarray]
 
 
 def load_root_head(path: Path) -> RootHead:
-    """The root finder of a checkpoint as a torch module."""
+    """The root finder of a checkpoint as a torch module (a shipped file's surface stage left out)."""
     weights, config = read_checkpoint(path, "root")
+    config.pop("surface", None)
     model = RootHead(RootConfig(**config))
-    model.load_state_dict(weights)
+    model.load_state_dict({name: tensor for name, tensor in weights.items() if not name.startswith("surface.")})
     return model.eval()
 
 
