@@ -137,7 +137,7 @@ def root(data: Path, out: Path, device: str, selector: Path | None, hidden: int,
 
 
 @command.command(name="root-surface")
-@training_options(batch_size=32)
+@training_options(batch_size=32, data=ARTIST_RIGS)
 @run_folder("runs/root_surface", "the cached examples, curve bones and clouds, and each fold's root finder")
 @click.option("--root", type=click.Path(exists=True, dir_okay=False, path_type=Path), required=True,
               help="The root finder's checkpoint whose roots the stage moves.")
