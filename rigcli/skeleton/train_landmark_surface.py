@@ -31,6 +31,7 @@ from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig
                                               moved_axes)
 from rigcli.skeleton.landmarks import CENTRE
 from rigcli.skeleton.train_landmarks import artist_landmark_joints, humanoid_names, landmarked_humanoids
+from rigcli.skeleton.train_root import add_ball_encoders, pooled_balls
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -55,8 +56,7 @@ class SurfaceHead(nn.Module):
     def __init__(self, config: SurfaceConfig) -> None:
         super().__init__()
         self.config = config
-        for size in BALLS:
-            self.add_module(size, nn.Sequential(nn.Linear(6, 32), nn.GELU(), nn.Linear(32, config.width), nn.GELU()))
+        add_ball_encoders(self, config.width)
         self.role = nn.Embedding(len(ROLES), 16)
         features = len(BALLS) * config.width + 16 + 1
         self.out = nn.Sequential(nn.Linear(features, config.width), nn.GELU(), nn.Linear(config.width, 3))
@@ -67,11 +67,7 @@ class SurfaceHead(nn.Module):
         """`points` `(B,balls,count,6)` and `mask` `(B,balls,count)` False for padding; each
         landmark's `role` `(B,)`, height over the body's `level` `(B,)`, and `procedural` `(B,)` 1
         for a procedural body (none: an artist's)."""
-        pooled = []
-        for i, size in enumerate(BALLS):
-            features = getattr(self, size)(points[:, i]).masked_fill(~mask[:, i, :, None], -torch.inf).amax(dim=1)
-            pooled.append(torch.where(mask[:, i].any(dim=1, keepdim=True), features, torch.zeros_like(features)))
-        features = torch.cat([*pooled, self.role(role), level[:, None]], dim=1)
+        features = torch.cat([*pooled_balls(self, points, mask), self.role(role), level[:, None]], dim=1)
         if procedural is not None:
             features = features + procedural[:, None] * self.procedural
         return torch.tanh(self.out(features))

@@ -173,23 +173,34 @@ FOLD_TRAINING = TrainConfig(steps=1500, learning_rate=1e-3, warmup_steps=100, ba
                             validate_every=10**9, checkpoint_every=10**9)
 
 
+def add_ball_encoders(module: nn.Module, width: int) -> None:
+    """One point MLP a ball (`BALLS`) on `module`, each point's 6 numbers to `width` features."""
+    for size in BALLS:
+        module.add_module(size, nn.Sequential(nn.Linear(6, 32), nn.GELU(), nn.Linear(32, width), nn.GELU()))
+
+
+def pooled_balls(module: nn.Module, points: torch.Tensor, mask: torch.Tensor) -> list[torch.Tensor]:
+    """Each ball's points `(B,balls,count,6)` through its MLP on `module`, max-pooled over those `mask`
+    keeps `(B,balls,count)`; zeros for a ball with none."""
+    pooled = []
+    for i, size in enumerate(BALLS):
+        features = getattr(module, size)(points[:, i]).masked_fill(~mask[:, i, :, None], -torch.inf).amax(dim=1)
+        pooled.append(torch.where(mask[:, i].any(dim=1, keepdim=True), features, torch.zeros_like(features)))
+    return pooled
+
+
 class RootSurfaceHead(nn.Module):
     """The root's move `(B,3)`, along the axes its balls were read along (root.py `RootSurface`)."""
 
     def __init__(self, config: RootSurfaceConfig) -> None:
         super().__init__()
         self.config = config
-        for size in BALLS:
-            self.add_module(size, nn.Sequential(nn.Linear(6, 32), nn.GELU(), nn.Linear(32, config.width), nn.GELU()))
+        add_ball_encoders(self, config.width)
         self.out = nn.Sequential(nn.Linear(len(BALLS) * config.width, config.width), nn.GELU(), nn.Linear(config.width, 3))
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """`points` `(B,balls,count,6)` and `mask` `(B,balls,count)` False for padding."""
-        pooled = []
-        for i, size in enumerate(BALLS):
-            features = getattr(self, size)(points[:, i]).masked_fill(~mask[:, i, :, None], -torch.inf).amax(dim=1)
-            pooled.append(torch.where(mask[:, i].any(dim=1, keepdim=True), features, torch.zeros_like(features)))
-        return self.config.reach * torch.tanh(self.out(torch.cat(pooled, dim=1)))
+        return self.config.reach * torch.tanh(self.out(torch.cat(pooled_balls(self, points, mask), dim=1)))
 
 
 def selector_clouds(folder: Path, examples: list[RigExample], count: int, cache: Path) -> dict[str, np.ndarray]:
