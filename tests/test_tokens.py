@@ -12,7 +12,7 @@ from rigcli.preprocess.normalize import UnitCube
 from rigcli.rig import Skeleton
 from rigcli.skeleton.postprocess import postprocess
 from rigcli.choices import ORDERINGS
-from rigcli.skeleton.tokens import BINS, BOS, EOS, decode, dequantize, encode, quantize, with_markers
+from rigcli.skeleton.tokens import BINS, BOS, EOS, decode, dequantize, encode, quantize
 
 HALF_BIN = 0.5 / BINS
 
@@ -36,7 +36,7 @@ def edge_set(bones: np.ndarray) -> set[frozenset[int]]:
 def assert_round_trip(skeleton: Skeleton, ordering: str) -> None:
     tokens = encode(skeleton, ordering)
     assert tokens.shape == (6 * len(skeleton.bones),) and tokens.min() >= 0 and tokens.max() < BINS
-    joints, bones = decode(with_markers(tokens))
+    joints, bones = decode(np.concatenate([[BOS], tokens, [EOS]]))
     # Match decoded joints to the originals through their bins, then compare positions and topology.
     lookup = {tuple(b): i for i, b in enumerate(quantize(skeleton.joints))}
     original = np.array([lookup[tuple(b)] for b in quantize(joints)])

@@ -21,8 +21,8 @@ from rigcli.choices import ORDERINGS
 from rigcli.rig import Skeleton
 
 BINS = 128
-BOS, EOS, PAD = BINS, BINS + 1, BINS + 2
-VOCAB_SIZE = BINS + 3
+# The markers an auto-regressive model writes around a sequence's coordinate tokens.
+BOS, EOS = BINS, BINS + 1
 TOKENS_PER_BONE = 6
 
 
@@ -74,11 +74,6 @@ def hierarchical_bones(parents: np.ndarray) -> np.ndarray:
             next_layer += children
         layer = next_layer
     return np.asarray(bones, np.int64).reshape(-1, 2)
-
-
-def with_markers(tokens: np.ndarray) -> np.ndarray:
-    """`<bos> tokens <eos>`, the sequence an auto-regressive model learns after the shape tokens."""
-    return np.concatenate([[BOS], tokens, [EOS]]).astype(np.int64)
 
 
 def decode(tokens: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
