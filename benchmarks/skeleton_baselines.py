@@ -69,11 +69,11 @@ def halved_bones(skeleton: Skeleton) -> Skeleton:
     return Skeleton(np.array(joints), np.array(parents), default_names(len(joints)))
 
 
-def centre_line(vertices: np.ndarray, count: int = LINE_JOINTS) -> Skeleton:
-    """A chain of `count` joints from the bottom to the top of the mesh (Y up) through its centroid."""
-    joints = np.tile(vertices.mean(axis=0), (count, 1))
-    joints[:, 1] = np.linspace(vertices[:, 1].min(), vertices[:, 1].max(), count)
-    return Skeleton(joints, np.arange(count) - 1, [f"line_{i}" for i in range(count)])
+def centre_line(vertices: np.ndarray) -> Skeleton:
+    """A chain of `LINE_JOINTS` joints from the bottom to the top of the mesh (Y up) through its centroid."""
+    joints = np.tile(vertices.mean(axis=0), (LINE_JOINTS, 1))
+    joints[:, 1] = np.linspace(vertices[:, 1].min(), vertices[:, 1].max(), LINE_JOINTS)
+    return Skeleton(joints, np.arange(LINE_JOINTS) - 1, [f"line_{i}" for i in range(LINE_JOINTS)])
 
 
 def main() -> None:

@@ -34,11 +34,9 @@ BAND = LEVEL + 1.0
 BLOCK = 16
 
 
-def sdf_remesh(
-    vertices: np.ndarray, faces: np.ndarray, resolution: int = RESOLUTION
-) -> tuple[np.ndarray, np.ndarray]:
+def sdf_remesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A watertight, outward-wound mesh of the input's solid, in the input's frame: (vertices, faces)."""
-    distance, origin, pitch = truncated_distance(vertices, faces, resolution)
+    distance, origin, pitch = truncated_distance(vertices, faces, RESOLUTION)
     near = distance <= LEVEL * pitch
     interior = scipy.ndimage.binary_fill_holes(near) & ~near
     field = np.where(interior, -distance, distance)

@@ -40,14 +40,12 @@ def postprocess(
     return Skeleton.from_bones(joints, tree, root=root)
 
 
-def merge_close_joints(
-    joints: np.ndarray, bones: np.ndarray, tolerance: float = MERGE_TOLERANCE
-) -> tuple[np.ndarray, np.ndarray]:
-    """Joints within `tolerance` of each other (transitively) merged at their mean; bones remapped.
+def merge_close_joints(joints: np.ndarray, bones: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joints within `MERGE_TOLERANCE` of each other (transitively) merged at their mean; bones remapped.
 
     The first joint of each group keeps its place in the order, so joint 0 stays joint 0.
     """
-    close = scipy.sparse.csr_matrix(cdist(joints, joints) < tolerance)
+    close = scipy.sparse.csr_matrix(cdist(joints, joints) < MERGE_TOLERANCE)
     _, group = connected_components(close, directed=False)
     # Renumber groups by their first joint, so merged joint order follows the input order.
     _, first = np.unique(group, return_index=True)

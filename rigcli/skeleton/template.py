@@ -202,14 +202,14 @@ def finger_names(reach: np.ndarray, front: np.ndarray) -> list[str]:
     return [names[i] for i in range(len(reach))]
 
 
-def finger_curve(points: np.ndarray, hand: np.ndarray, joints: int = 4) -> np.ndarray:
-    """`joints` points evenly along a finger's `points`, from where it leaves the palm to its tip:
+def finger_curve(points: np.ndarray, hand: np.ndarray) -> np.ndarray:
+    """Four points (Mixamo's joints 1..3 and the tip) evenly along a finger's `points`, from where it leaves the palm to its tip:
     the middles of its slices by distance from the wrist, then its farthest point."""
     distance = np.linalg.norm(points - hand, axis=1)
     slices = np.minimum((8 * (distance - distance.min()) / max(np.ptp(distance), 1e-12)).astype(int), 7)
     curve = np.array([points[slices == i].mean(axis=0) for i in np.unique(slices)] + [points[distance.argmax()]])
     steps = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-    wanted = np.linspace(0.0, steps[-1], joints)
+    wanted = np.linspace(0.0, steps[-1], 4)
     return np.stack([np.interp(wanted, steps, curve[:, axis]) for axis in range(3)], axis=1)
 
 

@@ -46,7 +46,6 @@ def skinning_prior(
     faces: np.ndarray,
     skeleton: Skeleton,
     solid: Solid | None = None,
-    heat: float = HEAT,
     threshold: float = THRESHOLD,
 ) -> np.ndarray:
     """`(V,J)` float32 skinning weights by bone heat, rows summing to 1, every vertex weighted.
@@ -55,17 +54,17 @@ def skinning_prior(
     at the same place are welded first, so seams in the UVs are not seams in the weights. A part where
     no vertex sees a bone (an eye, a buckle off the skeleton) is bound to its nearest bones regardless.
     """
-    surface, _, _, weights = bone_heat(vertices, faces, skeleton, solid, heat)
+    surface, _, _, weights = bone_heat(vertices, faces, skeleton, solid)
     return sparse_rows(weights, threshold)[surface.vertex_of].astype(np.float32)
 
 
-def bone_heat(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton, solid: Solid | None = None,
-              heat: float = HEAT) -> tuple[Surface, np.ndarray, np.ndarray, np.ndarray]:
+def bone_heat(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
+              solid: Solid | None = None) -> tuple[Surface, np.ndarray, np.ndarray, np.ndarray]:
     """The mesh `welded_surface`, its skeleton's bones (heads and tails `(J,3)` in the surface's unit
     cube) and their `heat_weights` `(V',J)` over the welded vertices, not yet floored."""
     surface = welded_surface(vertices, faces)
     heads, tails = bones(surface.cube.apply(skeleton.joints), skeleton.parents)
-    return surface, heads, tails, heat_weights(surface, heads, tails, solid, heat)
+    return surface, heads, tails, heat_weights(surface, heads, tails, solid)
 
 
 @dataclass
@@ -90,8 +89,8 @@ def welded_surface(vertices: np.ndarray, faces: np.ndarray) -> Surface:
                    connected_parts(corners, len(welded)), (vertices, faces))
 
 
-def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: Solid | None = None,
-                 heat: float = HEAT) -> np.ndarray:
+def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray,
+                 solid: Solid | None = None) -> np.ndarray:
     """`(V,J)` the heat equilibrium of the welded `surface` with the bones `heads`..`tails` in its unit
     cube, clipped at 0 and not yet floored: every bone keeps a trace of weight nearly everywhere."""
     welded, corners, cube = surface.vertices, surface.faces, surface.cube
@@ -120,7 +119,7 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray, solid: 
     blind = (mass <= 0) | (np.bincount(part, sources.any(axis=1)) == 0)[part]
     sources[blind] = nearest[blind]
     shared = sources.sum(axis=1)
-    hold = np.where(mass > 0, heat * shared * mass / np.maximum(closest, NEAREST) ** 2, 1.0)
+    hold = np.where(mass > 0, HEAT * shared * mass / np.maximum(closest, NEAREST) ** 2, 1.0)
     hold[shared == 0] = 0.0
     system = (laplacian + scipy.sparse.diags(hold)).tocsc()
     # The system is symmetric and positive definite, so it factorizes without pivoting, in an

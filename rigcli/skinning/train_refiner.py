@@ -68,13 +68,13 @@ def posed_candidates(surface: Surface, skeleton: Skeleton, candidates: np.ndarra
     return np.stack(moved, axis=2).astype(np.float32)
 
 
-def cached_examples(folder: Path, names: list[str], cache: Path, count: int, workers: int = 2) -> list[dict]:
+def cached_examples(folder: Path, names: list[str], cache: Path, count: int) -> list[dict]:
     """`refiner_example` of each rig `names` of `folder`, made once into `cache`."""
     cache.mkdir(parents=True, exist_ok=True)
     # A cache made before a key was added to `refiner_example` lacks it: those rigs are made again.
     missing = [name for name in names if not (cache / f"{name}.npz").exists()
                or "posed" not in np.load(cache / f"{name}.npz").files]
-    with ProcessPoolExecutor(workers) as pool:
+    with ProcessPoolExecutor(2) as pool:  # this machine's two cores
         for name, example in zip(missing, pool.map(refiner_example, [folder / f"{n}.obj" for n in missing],
                                                    [folder / f"{n}_rig.txt" for n in missing], [count] * len(missing))):
             np.savez(cache / f"{name}.npz", **example)
