@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from rigcli.choices import SUPPORTED_EXTENSIONS
-from rigcli.cli.common import hide_library_warnings
 from rigcli.errors import ModelMissing, RigcliError
 from rigcli.io.atomic import atomic_output, identities, leftover_temporaries
+from rigcli.threads import hide_library_warnings
 
 if TYPE_CHECKING:
     from rigcli.io.bvh import Motion

@@ -1,4 +1,5 @@
-"""The thread pools of the pipeline's processes: one OpenMP/BLAS thread each, set before numpy loads.
+"""How each of the pipeline's processes is set up: one OpenMP/BLAS thread, set before numpy loads,
+and the libraries' warnings hidden.
 
 The pipeline's products are small (a few thousand rows at most): a second BLAS thread makes them no
 faster on an idle machine and much slower on a busy one, where the pool's threads wait on each other.
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
+import warnings
 from collections.abc import Iterator
 
 # Read once by OpenMP (torch), OpenBLAS and MKL when a process imports them.
@@ -70,3 +73,11 @@ def environment(variables: dict[str, str]) -> Iterator[None]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
+
+
+def hide_library_warnings() -> None:
+    """Silence the libraries' warnings (numpy, trimesh) in this process: they mean nothing to the
+    user and would garble `rig`'s display and a batch's progress; rigcli's own go through the log.
+    Each process needs it (a batch worker starts afresh); `python -W` still shows them."""
+    if not sys.warnoptions:
+        warnings.simplefilter("ignore")

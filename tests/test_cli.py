@@ -291,7 +291,7 @@ def test_mixamo_names_on_a_fish_warn_and_keep_its_names(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("flags", [[], ["-W", "always"]])
 def test_library_warnings_are_hidden_unless_python_is_asked_for_them(flags: list[str]) -> None:
-    code = ("import warnings\nfrom rigcli.cli.common import hide_library_warnings\n"
+    code = ("import warnings\nfrom rigcli.threads import hide_library_warnings\n"
             "hide_library_warnings()\nwarnings.warn('from a library')")
     result = subprocess.run([sys.executable, *flags, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0

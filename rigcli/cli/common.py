@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import logging
 import sys
-import warnings
 
 import click
 
 from rigcli.errors import RigcliError
+from rigcli.threads import hide_library_warnings
 
 # Exit codes: 0 success, 1 a user error (bad input, unwritable output), 2 usage or a missing feature.
 EXIT_USER_ERROR = 1
@@ -32,14 +32,6 @@ class CommandFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
         level = "" if record.levelno <= logging.INFO else f"{record.levelname.lower()}: "
         return f"{self.name}: {level}{record.getMessage()}"
-
-
-def hide_library_warnings() -> None:
-    """Silence the libraries' warnings (numpy, trimesh) in this process: they mean nothing to the
-    user and would garble `rig`'s display and a batch's progress; rigcli's own go through the log.
-    Each process needs it (a batch worker starts afresh); `python -W` still shows them."""
-    if not sys.warnoptions:
-        warnings.simplefilter("ignore")
 
 
 def run(command: click.Command, args: list[str] | None = None) -> None:
