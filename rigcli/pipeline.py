@@ -149,7 +149,8 @@ class Rigger:
         from rigcli.skinning.refine import shipped_refiner
 
         mesh = prepared.mesh
-        solid = prepared.solid(heat.RESOLUTION)
+        # The skeleton's solid where it made one; else the prior makes its own, on a mesh of many parts only.
+        solid = prepared.solids.get(heat.RESOLUTION)
         refiner = shipped_refiner()
         with stage("skinning"):
             if refiner is None:

@@ -13,6 +13,7 @@ import pytest
 import rigcli.preprocess.remesh
 import rigcli.preprocess.sample
 from rigcli.io.mesh import load_mesh
+from rigcli.io.rignet import read_rignet
 from rigcli.pipeline import Rigger
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -60,7 +61,7 @@ def test_on_a_terminal_rig_shows_each_stage_and_its_time(tmp_path: Path) -> None
     assert process.wait(timeout=300) == 0, shown
     os.close(main)
     text = shown.decode(errors="replace")
-    for name in ("loading", "voxels", "skinning", "writing"):
+    for name in ("loading", "skinning", "writing"):
         assert name in text, text
     assert " s" in text and "rig: wrote" in text
 
@@ -82,6 +83,14 @@ def test_the_light_path_voxelizes_the_mesh_once(monkeypatch: pytest.MonkeyPatch)
     grids = counted(monkeypatch, rigcli.preprocess.remesh, "truncated_distance")
     rig = Rigger(generator="geometric").rig(load_mesh(MANNEQUIN))
     assert len(grids) == 1
+    assert rig.weights.shape == (len(rig.mesh.vertices), len(rig.skeleton))
+
+
+def test_a_one_part_mesh_rigged_to_a_given_skeleton_is_never_voxelized(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The prior's rays alone decide what a vertex of one skin sees; no skeleton was generated from a solid.
+    grids = counted(monkeypatch, rigcli.preprocess.remesh, "truncated_distance")
+    rig = Rigger().rig(load_mesh(MANNEQUIN), read_rignet(MANNEQUIN_RIG)[0])
+    assert grids == []
     assert rig.weights.shape == (len(rig.mesh.vertices), len(rig.skeleton))
 
 
