@@ -35,11 +35,11 @@ def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int 
     `solid` is the mesh's `solid_voxels` at `resolution`, where they are made already.
     """
     occupancy, origin, pitch = solid_voxels(vertices, faces, resolution) if solid is None else solid
-    solid = origin + pitch * np.argwhere(occupancy)
+    centres = origin + pitch * np.argwhere(occupancy)  # of the solid's voxels
     curve = curve_skeleton(occupancy)
     voxels = np.argwhere(curve)
     if len(voxels) < 2:
-        return principal_axis_bone(solid)
+        return principal_axis_bone(centres)
     points = origin + pitch * voxels
     size = pitch * resolution
     neighbours = adjacency(spanning_tree(curve, voxels))
@@ -49,7 +49,7 @@ def geometric_skeleton(vertices: np.ndarray, faces: np.ndarray, resolution: int 
     degree = np.bincount(bones.ravel(), minlength=len(joints))
     # The root is the junction nearest the body's centre, as a hips or pelvis joint is.
     candidates = np.flatnonzero(degree >= 3) if (degree >= 3).any() else np.arange(len(joints))
-    root = candidates[np.linalg.norm(joints[candidates] - solid.mean(axis=0), axis=1).argmin()]
+    root = candidates[np.linalg.norm(joints[candidates] - centres.mean(axis=0), axis=1).argmin()]
     return Skeleton.from_bones(joints, bones, root=int(root))
 
 
