@@ -40,10 +40,9 @@ def categories(folder: Path) -> dict[str, bool]:
 
 
 def likelihood(rigger: Rigger, path: Path) -> float:
-    """How likely `rig --template auto` with `rigger`'s up setting takes the mesh at `path` for a humanoid."""
-    prepared = Prepared(rigger.upright(load_mesh(path)))
-    states = rigger.turned_states(prepared, rigger.template_turns)
-    return rigger.landmark_finder.humanoid_over_turns(states[0])
+    """How likely `rig --template auto` with `rigger`'s up setting takes the mesh at `path` for a
+    humanoid, turned as `rig` turns it (`Rigger.upright`, the humanoid's standing included)."""
+    return rigger.humanoid_likelihood(Prepared(rigger.upright(load_mesh(path), path)))
 
 
 def main() -> None:

@@ -37,6 +37,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("rigcli")
 
+# A turn the up scorer is unsure of is taken where the body then stands as a humanoid this surely:
+# laid on a side, animals and machines read as one at the landmark finder's own threshold.
+STANDING_HUMANOID = 0.99
+
 
 @dataclass
 class Rigger:
@@ -105,7 +109,8 @@ class Rigger:
 
     def upright(self, mesh: Mesh, source: Path | None = None) -> Mesh:
         """`mesh` (read from `source`) turned so that its up axis, as `up_axis` names it or the up
-        scorer finds it, is +Y; where the scorer is unsure, the file's Y up is kept."""
+        scorer finds it, is +Y; where the scorer is unsure, the file's Y up is kept, unless a
+        `template` is asked for and the mesh turned by the scorer's guess stands as a humanoid."""
         axis = self.up_axis(source)
         if axis == "auto":
             from rigcli.preprocess.up_scorer import detect_up
@@ -116,9 +121,28 @@ class Rigger:
             level = logging.INFO if self.up == "auto" or axis != "y" else logging.DEBUG
             if axis == guess:
                 log.log(level, "up axis: %s (confidence %.2f)", axis, confidence)
+            elif self.template != "none" and self.stands_as_humanoid(mesh, guess):
+                axis = guess
             else:
                 log.log(level, "up axis: unsure (%s at %.2f), so the file's Y up is kept", guess, confidence)
         return mesh if axis == "y" else mesh.rotated(up_turn(axis))
+
+    def stands_as_humanoid(self, mesh: Mesh, axis: str) -> bool:
+        """Whether `mesh` turned `axis` up is taken for a humanoid, and for a likelier one than with
+        the file's Y up: a body standing is a strong cue of which way is up."""
+        turned = self.humanoid_likelihood(Prepared(mesh.rotated(up_turn(axis))))
+        if turned < STANDING_HUMANOID:
+            return False
+        kept = self.humanoid_likelihood(Prepared(mesh))
+        if turned > kept:
+            log.info("up axis: %s, where the mesh stands as a humanoid (at %.2f; at %.2f with Y up)", axis, turned, kept)
+        return turned > kept
+
+    def humanoid_likelihood(self, prepared: Prepared, states: tuple | None = None) -> float:
+        """How likely the landmark finder takes the prepared mesh for a humanoid, read at
+        `template_turns` turns (from its `turned_states`, where they are made already)."""
+        states = states or self.turned_states(prepared, self.template_turns)
+        return self.landmark_finder.humanoid_over_turns(states[0])
 
     def skeleton(self, mesh: Mesh, given: Skeleton | None = None, prepared: Prepared | None = None) -> Skeleton:
         """The skeleton of `mesh` (turned by `upright`), in its frame, its joints named as `naming`
@@ -190,7 +214,7 @@ class Rigger:
 
         finder = self.landmark_finder
         if self.template == "auto":
-            likelihood = finder.humanoid_over_turns(states[0])
+            likelihood = self.humanoid_likelihood(prepared, states)
             if likelihood < finder.config.threshold:
                 log.info("template: none (a humanoid at %.2f only): the skeleton is generated", likelihood)
                 return None
