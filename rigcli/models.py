@@ -98,6 +98,18 @@ def model_of(state: dict, path: str | os.PathLike, kind: str) -> tuple[dict, dic
     return state["model"], config
 
 
+def under(weights: dict, prefix: str) -> dict:
+    """The weights named `prefix...`, without the prefix."""
+    return {name[len(prefix):]: array for name, array in weights.items() if name.startswith(prefix)}
+
+
+def with_surface(model: dict, config: dict, surface: tuple[dict, dict]) -> tuple[dict, dict]:
+    """A checkpoint's weights `model` and `config` with the surface stage's `surface` (weights and
+    config, as `read_checkpoint` gives them) after it: its weights under `surface.`, its config as
+    the config's "surface", where the root and landmark finders' loaders look."""
+    weights, surface_config = surface
+    return {**model, **{f"surface.{name}": tensor for name, tensor in weights.items()}}, {**config, "surface": surface_config}
+
 # The storages a checkpoint's tensors may use, as numpy types.
 STORAGES = {"FloatStorage": np.float32, "DoubleStorage": np.float64, "LongStorage": np.int64,
             "IntStorage": np.int32, "BoolStorage": np.bool_}

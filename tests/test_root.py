@@ -12,7 +12,7 @@ from conftest import RIGGED, fit_briefly, requires_shared
 from rigcli.eval.skeleton import animator_root, root_distance
 from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
-from rigcli.models import root_path, selector_path
+from rigcli.models import root_path, selector_path, with_surface
 from rigcli.pipeline import Rigger
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Skeleton
@@ -20,7 +20,7 @@ from rigcli.skeleton.examples import TURNS, RigExample, rig_example
 from rigcli.skeleton.frames import to_paper_frame
 from rigcli.skeleton.geometric import RESOLUTION, geometric_skeleton
 from rigcli.skeleton.root import (RootConfig, RootFinder, RootSurface, RootSurfaceConfig, curve_axes, joint_structure,
-                                  load_root_finder, rooted, with_surface)
+                                  load_root_finder, rooted)
 from rigcli.skeleton.select import Selector, SelectorConfig, load_selector
 from rigcli.skeleton.selector_net import JointSelector
 from rigcli.skeleton.train_root import (RootHead, RootSurfaceHead, curve_bones, load_root_head, make_batch,

@@ -14,8 +14,9 @@ import click
 import torch
 
 from rigcli.cli.common import run
+from rigcli.errors import RigcliError
 from rigcli.io.atomic import atomic_output
-from rigcli.models import read_checkpoint, selector_path
+from rigcli.models import read_checkpoint, selector_path, with_surface
 from rigcli.preprocess.up_scorer import UpScorerConfig
 from rigcli.skeleton.landmark_surface import SurfaceConfig
 from rigcli.skeleton.landmarks import LandmarkConfig
@@ -25,6 +26,8 @@ from rigcli.skinning.refine import RefinerConfig
 from rigcli.training import TrainConfig
 
 FOLDER = click.Path(exists=True, file_okay=False, path_type=Path)
+# The kind of surface stage `export --surface` puts after each kind of model.
+SURFACE_STAGES = {"root": "root_surface", "landmarks": "landmark_surface"}
 
 
 # What each trainer's --data holds: only the selector trains on shards.
@@ -256,14 +259,12 @@ def export(checkpoints: tuple[Path, ...], output: Path, threshold: float | None,
             raise click.UsageError(f"--threshold is for a selector or an up scorer, and {checkpoints[0]} is a {model_config['kind']} checkpoint")
         model_config["threshold"] = threshold
     model = state["model"]
-    if surface is not None and model_config["kind"] == "root":
-        from rigcli.skeleton.root import with_surface
-
-        model, model_config = with_surface(model, model_config, read_checkpoint(surface, "root_surface"))
-    elif surface is not None:
-        from rigcli.skeleton.landmarks import with_surface
-
-        model, model_config = with_surface(model, model_config, read_checkpoint(surface, "landmark_surface"))
+    if surface is not None:
+        if model_config["kind"] not in SURFACE_STAGES:
+            raise RigcliError(f"a surface stage follows a root or landmark finder, "
+                              f"and {checkpoints[0]} is a {model_config['kind']} checkpoint")
+        stage = read_checkpoint(surface, SURFACE_STAGES[model_config["kind"]])
+        model, model_config = with_surface(model, model_config, stage)
     with atomic_output(output) as temporary:
         torch.save({"model": model, "model_config": model_config, "step": state["step"]}, temporary)
 

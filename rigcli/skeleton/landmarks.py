@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rigcli.errors import RigcliError
-from rigcli.models import read_arrays
+from rigcli.models import read_arrays, under
 from rigcli.numpy_layers import Weights, gelu, linear
 from rigcli.skeleton.frames import vertical_turns
 from rigcli.skeleton.names import SIDES
@@ -161,20 +161,6 @@ def load_landmark_finder(path: str | os.PathLike) -> LandmarkFinder:
 def member_weights(weights: Weights, member: int, members: int) -> Weights:
     """The weights of one of the `members` heads a file holds under `members.<member>.` (`ensemble`); a one-head file's as they are."""
     return weights if members == 1 else under(weights, f"members.{member}.")
-
-
-def under(weights: Weights, prefix: str) -> Weights:
-    """The weights named `prefix...`, without the prefix."""
-    return {name[len(prefix):]: array for name, array in weights.items() if name.startswith(prefix)}
-
-
-def with_surface(model: dict, config: dict, surface: tuple[dict, dict]) -> tuple[dict, dict]:
-    """A landmark checkpoint's weights `model` and `config` with the surface stage's `surface`
-    (weights and config, as `read_checkpoint` gives them) after its heads."""
-    if config.get("kind") != "landmarks":
-        raise RigcliError("a surface stage follows a landmark finder")
-    weights, surface_config = surface
-    return {**model, **{f"surface.{name}": tensor for name, tensor in weights.items()}}, {**config, "surface": surface_config}
 
 
 def ensemble(states: list[dict]) -> dict:

@@ -21,7 +21,7 @@ import scipy.sparse
 from scipy.sparse.csgraph import dijkstra
 
 from rigcli.geometry import nearest_segments
-from rigcli.models import ModelConfig, read_arrays
+from rigcli.models import ModelConfig, read_arrays, under
 from rigcli.numpy_layers import Weights, gelu, linear, softmax
 from rigcli.rig import Skeleton, default_names
 
@@ -137,9 +137,9 @@ class RootSurface:
         axes of the curve joints `joints` `(J,3)` (all in the paper's frame)."""
         from rigcli.skeleton.landmark_surface import BALLS, ball  # which reads landmarks.py, which reads this module
 
-        rng, moves = np.random.default_rng(0), []
+        rng, moves, curve = np.random.default_rng(0), [], curve_axes(joints)
         for mirror in MIRRORS:
-            axes = curve_axes(joints) * mirror[:, None]
+            axes = curve * mirror[:, None]
             balls = [ball(cloud, root, axes, getattr(self.config, size), self.config.count, rng) for size in BALLS]
             moves.append(self.step(balls) @ axes)
         return root + np.mean(moves, axis=0)
@@ -207,18 +207,9 @@ def rooted(skeleton: Skeleton, position: np.ndarray, snap: float) -> Skeleton:
 
 def load_root_finder(path: str | os.PathLike) -> RootFinder:
     """The root finder of a checkpoint, as numpy (config inside; optimizer state ignored), with its surface stage where it has one."""
-    from rigcli.skeleton.landmarks import under
-
     weights, config = read_arrays(path, "root")
     surface = config.pop("surface", None)
     if surface is not None:
         surface = RootSurface(RootSurfaceConfig(**surface), under(weights, "surface."))
     return RootFinder(RootConfig(**config), {name: array for name, array in weights.items() if not name.startswith("surface.")},
                       surface)
-
-
-def with_surface(model: dict, config: dict, surface: tuple[dict, dict]) -> tuple[dict, dict]:
-    """A root finder's checkpoint weights `model` and `config` with the surface stage's `surface`
-    (weights and config, as `read_checkpoint` gives them) after it."""
-    weights, surface_config = surface
-    return {**model, **{f"surface.{name}": tensor for name, tensor in weights.items()}}, {**config, "surface": surface_config}
