@@ -24,7 +24,7 @@ from rigcli.skeleton.root import (RootConfig, RootFinder, RootSurface, RootSurfa
 from rigcli.skeleton.select import Selector, SelectorConfig, load_selector
 from rigcli.skeleton.selector_net import JointSelector
 from rigcli.skeleton.train_root import (RootHead, RootSurfaceHead, curve_bones, load_root_head, make_batch,
-                                        make_surface_batch, read_root_balls, root_loss, surface_loss, with_structure)
+                                        make_surface_batch, padded_balls, root_loss, surface_loss, with_structure)
 
 # joint_structure's columns: whether two legs hang from a joint, whether it is the lowest such, its way to the highest joint.
 HIPS, LOWEST_HIPS, TO_TOP = 10, 11, 0
@@ -182,7 +182,7 @@ def test_rig_runs_the_surface_stage_in_numpy_as_torch_runs_it() -> None:
     rng = np.random.default_rng(0)
     cloud = np.concatenate([rng.uniform(-0.5, 0.5, (500, 3)), rng.normal(size=(500, 3))], axis=1).astype(np.float32)
     start, axes = np.array([0.05, 0.0, -0.1]), curve_axes(biped().joints)
-    points, mask = read_root_balls(cloud, start, axes, config, np.random.default_rng(1))
+    points, mask = padded_balls(cloud, start, axes, [config.near, config.far], config.count, np.random.default_rng(1))
     with torch.no_grad():
         theirs = head(torch.as_tensor(points)[None], torch.as_tensor(mask)[None])[0].numpy()
     stage = RootSurface(config, {name: tensor.numpy() for name, tensor in head.state_dict().items()})

@@ -27,11 +27,11 @@ from rigcli.io.mesh import load_mesh
 from rigcli.io.rignet import read_rignet
 from rigcli.preprocess.prepared import Prepared
 from rigcli.rig import Mesh, Skeleton
-from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, ball, body_axes, mesh_frame_points,
+from rigcli.skeleton.landmark_surface import (BALLS, MOVED, ROLES, SurfaceConfig, body_axes, mesh_frame_points,
                                               moved_axes)
 from rigcli.skeleton.landmarks import CENTRE
 from rigcli.skeleton.train_landmarks import artist_landmark_joints, humanoid_names, landmarked_humanoids
-from rigcli.skeleton.train_root import add_ball_encoders, pooled_balls
+from rigcli.skeleton.train_root import add_ball_encoders, padded_balls, pooled_balls
 from rigcli.training import TrainConfig, train
 
 log = logging.getLogger("rigcli")
@@ -101,17 +101,6 @@ def load_bodies(folder: Path, exclude: tuple[str, ...], synth: int, points: int,
     return bodies
 
 
-def read_balls(body: Body, start: np.ndarray, axes: np.ndarray, config: SurfaceConfig,
-               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """`(balls,count,6)` the balls' points round `start` read along `axes`, padded, and their mask."""
-    height = float(np.ptp(body.points[:, 1]))
-    points, mask = np.zeros((len(BALLS), config.count, 6), np.float32), np.zeros((len(BALLS), config.count), bool)
-    for i, size in enumerate(BALLS):
-        found = ball(body.points, start, axes, getattr(config, size) * height, config.count, rng)
-        points[i, : len(found)], mask[i, : len(found)] = found, True
-    return points, mask
-
-
 def make_batch(bodies: list[Body], config: SurfaceConfig):
     """A function drawing `(points, mask, role, level, procedural, target)` batches: a landmark of a
     body, half the artists' and half procedural, started off its joint; `target` its move, in near radii."""
@@ -134,7 +123,8 @@ def make_batch(bodies: list[Body], config: SurfaceConfig):
             along = moved_axes(axes[id(body)] @ turn.T, side)
             low, height = body.points[:, 1].min(), float(np.ptp(body.points[:, 1]))
             start = body.landmarks[landmark] + rng.normal(0, rng.uniform(0.1, 1.0) * MISS, 3) * height
-            points, mask = read_balls(body, start, along, config, rng)
+            points, mask = padded_balls(body.points, start, along, [getattr(config, size) * height for size in BALLS],
+                                        config.count, rng)
             target = (body.landmarks[landmark] - start) @ along.T / (config.near * height)
             rows.append((points, mask, role, (start[1] - low) / height, float(body.procedural), target))
         points, mask, role, level, procedural, target = zip(*rows)

@@ -189,6 +189,17 @@ def pooled_balls(module: nn.Module, points: torch.Tensor, mask: torch.Tensor) ->
     return pooled
 
 
+def padded_balls(points: np.ndarray, centre: np.ndarray, axes: np.ndarray, radii: list[float], count: int,
+                 rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """`(balls,count,6)` the `ball`s of `points` `(N,6)` of `radii` (one a ball of `BALLS`) round
+    `centre` read along `axes`, padded to `count`, and their mask: a surface stage's training input."""
+    padded, mask = np.zeros((len(BALLS), count, 6), np.float32), np.zeros((len(BALLS), count), bool)
+    for i, radius in enumerate(radii):
+        found = ball(points, centre, axes, radius, count, rng)
+        padded[i, : len(found)], mask[i, : len(found)] = found, True
+    return padded, mask
+
+
 class RootSurfaceHead(nn.Module):
     """The root's move `(B,3)`, along the axes its balls were read along (root.py `RootSurface`)."""
 
@@ -237,16 +248,6 @@ def fold_starts(examples: list[RigExample], config: RootConfig, out: Path, devic
     return starts
 
 
-def read_root_balls(cloud: np.ndarray, start: np.ndarray, axes: np.ndarray, config: RootSurfaceConfig,
-                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """`(balls,count,6)` the balls' points of `cloud` round `start` read along `axes`, padded, and their mask."""
-    points, mask = np.zeros((len(BALLS), config.count, 6), np.float32), np.zeros((len(BALLS), config.count), bool)
-    for i, size in enumerate(BALLS):
-        found = ball(cloud, start, axes, getattr(config, size), config.count, rng)
-        points[i, : len(found)], mask[i, : len(found)] = found, True
-    return points, mask
-
-
 def make_surface_batch(examples: list[RigExample], clouds: dict[str, np.ndarray], starts: dict[str, np.ndarray],
                        config: RootSurfaceConfig):
     """A function drawing `(points, mask, target, per_diagonal)` batches: a rig's balls round a start
@@ -266,7 +267,8 @@ def make_surface_batch(examples: list[RigExample], clouds: dict[str, np.ndarray]
             angle = rng.uniform(-TURN, TURN)
             turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
             along = (axes[example.name] @ turn.T) * MIRRORS[rng.integers(len(MIRRORS))][:, None]
-            points, mask = read_root_balls(clouds[example.name], start, along, config, rng)
+            points, mask = padded_balls(clouds[example.name], start, along, [getattr(config, size) for size in BALLS],
+                                        config.count, rng)
             rows.append((points, mask, (target - start) @ along.T, example.per_diagonal))
         points, mask, target, per_diagonal = zip(*rows)
         return (torch.as_tensor(np.stack(points)), torch.as_tensor(np.stack(mask)),
