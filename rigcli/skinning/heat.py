@@ -100,9 +100,9 @@ def heat_weights(surface: Surface, heads: np.ndarray, tails: np.ndarray,
     vertex, bone = np.nonzero(nearest)
     starts, ends = welded[vertex], nearest_on_bones(welded[vertex], heads[bone], tails[bone])
     # A mesh of one part is one skin, which the rays see exactly, where the solid, a voxel thicker
-    # than the surface, joins what lies close (a finger to the one beside it). Many parts overlap in shells that hide
-    # bones from the rays: there the solid sees past them, the rays past the bones that poke out of
-    # it, and each finds bones the other misses.
+    # than the surface, joins what lies close (a finger to the one beside it). Many parts overlap
+    # in shells that hide bones from the rays: there the solid sees past them, the rays past the
+    # bones that poke out of it, and each finds bones the other misses.
     seen = np.zeros(len(vertex), bool)
     if surface.parts.max(initial=0) > 0:
         occupancy, origin, pitch = solid_voxels(*surface.mesh, RESOLUTION) if solid is None else solid
